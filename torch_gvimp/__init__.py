@@ -1,0 +1,20 @@
+"""torch_gvimp: Gaussian variational inference motion planning (GVI-MP) in PyTorch.
+
+The public surface is exactly what this module re-exports by name.
+"""
+from . import robots, scenes
+from . import factors, gvi
+from .gpmp2 import GPMP2
+from .gvi import GVIPlanner, PlanResult, objective
+from .linalg import BlockTridiag
+from .problem import Problem
+from .quadrature import GaussHermite, QuadratureRule, SparseGrid, SphericalCubature
+from .robots import PointRobot, URDFRobot
+from .sdf import SDFGrid
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BlockTridiag", "GaussHermite", "GPMP2", "GVIPlanner", "PlanResult", "PointRobot", "Problem", "QuadratureRule",
+    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "factors", "gvi", "objective", "robots", "scenes", "__version__",
+]

@@ -1,0 +1,164 @@
+"""GPMP2 baseline: the MAP trajectory of the same factor graph (Mukadam et al. 2018).
+
+    x* = argmin_x  Σ_k ψ_k(x)   (boundaries + GP prior + obstacle/limit factors at the taps)
+
+solved by Levenberg–Marquardt on the Gauss–Newton model. Linear factors contribute their exact
+quadratic (H = P, g = P x − b); least-squares state factors ψ = ½‖e(z)‖² contribute
+Mᵀ Jᵀ J M and Mᵀ Jᵀ e with J = ∂e/∂z from autograd (forward mode, vectorised over all taps).
+Damping λ (per batch element) multiplies diag(H):  (H + λ diag H) dx = −g.
+
+Shapes: B batch, N support states, D = 2n, J taps per segment.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import torch
+
+from ..gvi.planner import initial_means
+from ..gvi.result import PlanResult
+from ..linalg import BlockTridiag
+
+__all__ = ["GPMP2", "map_cost"]
+
+
+def map_cost(problem, x: torch.Tensor) -> dict:
+    """MAP cost parts at trajectories x (B, N, D): prior, collision (and other state-factor
+    names), total = their sum. dict of (B,) tensors."""
+    out = {"prior": problem.prior_cost(x)}
+    for k, v in problem.state_cost(x).items():
+        out[k] = out.get(k, 0) + v
+    out["total"] = sum(out.values())
+    return out
+
+
+def _residual_jacobian(factor, z: torch.Tensor):
+    """e(z) (M, r) and J = ∂e/∂z (M, r, rows) for z (M, rows), each row independent.
+
+    Uses one reverse pass per residual component, summed over the M independent taps (the
+    Jacobian of a sum over independent rows is the stack of row Jacobians)."""
+    z = z.detach().requires_grad_(True)
+    with torch.enable_grad():
+        e = factor.residual(z)                                     # (M, r)
+        r = e.shape[-1]
+        eye = torch.eye(r, dtype=z.dtype, device=z.device)
+        grads = torch.autograd.grad(e, z, grad_outputs=eye[:, None, :].expand(r, *e.shape).contiguous(),
+                                    is_grads_batched=True, allow_unused=True)[0]   # (r, M, rows)
+    if grads is None:
+        grads = z.new_zeros(r, *z.shape)
+    return e.detach(), grads.permute(1, 0, 2)
+
+
+@dataclass
+class GPMP2:
+    """Levenberg–Marquardt MAP planner on the GVI-MP factor graph.
+
+    Args:
+        iterations: most LM iterations.
+        damping: initial λ; multiplied by ``damping_up`` on a rejected step, divided by
+            ``damping_down`` on an accepted one (per batch element).
+        tol: stop an element when its relative cost decrease falls below tol.
+        min_damping, max_damping: bounds on λ (an element whose λ exceeds the maximum stops).
+
+    Example:
+        >>> import torch, torch_gvimp as tg
+        >>> sdf = tg.SDFGrid.from_boxes([[0.0, 0.0]], [[2.0, 2.0]], origin=(-5, -5), shape=(101, 101), cell_size=0.1)
+        >>> p = tg.Problem(tg.PointRobot(dim=2, radius=0.5), sdf, start=[-4, 0.2], goal=[4, 0.0], sigma_obs=0.01, epsilon=0.3)
+        >>> r = tg.GPMP2(iterations=50).solve(p)
+        >>> bool(r.collision_free[0])
+        True
+    """
+
+    iterations: int = 50
+    damping: float = 1e-2
+    damping_up: float = 10.0
+    damping_down: float = 10.0
+    min_damping: float = 1e-9
+    max_damping: float = 1e8
+    tol: float = 1e-8
+
+    def __post_init__(self):
+        if not isinstance(self.iterations, int) or self.iterations < 0:
+            raise ValueError(f"iterations must be an integer >= 0, got {self.iterations!r}")
+        if not self.damping > 0:
+            raise ValueError(f"damping must be > 0, got {self.damping!r}")
+
+    def settings(self) -> dict:
+        return {"planner": "gpmp2", "iterations": self.iterations, "damping": self.damping, "tol": self.tol}
+
+    def gauss_newton(self, problem, x: torch.Tensor):
+        """g (B, N, D) and the Gauss–Newton H (BlockTridiag) at trajectories x (B, N, D)."""
+        B, N, D = x.shape
+        diag, lower = problem.prior_precision(B)
+        lower = lower.clone()
+        g = problem.prior_gradient(x)
+        for f in problem.state_factors:
+            taps = problem.taps_of(f)
+            mask = taps.mask.to(x.dtype)
+            z = taps.states(x)[..., : f.rows]                            # (B, N−1, J, rows)
+            shape = z.shape[:-1]
+            e, Jz = _residual_jacobian(f, z.reshape(-1, f.rows))
+            e = e.reshape(*shape, -1) * mask[..., None]
+            Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
+            gz = (Jz.mT @ e.unsqueeze(-1)).squeeze(-1)
+            Hz = Jz.mT @ Jz
+            gf, df, lf = taps.scatter(gz, Hz, f.rows)
+            g, diag, lower = g + gf, diag + df, lower + lf
+        return g, BlockTridiag(diag, lower)
+
+    def solve(self, problem, init_mean: torch.Tensor | None = None, seeds: int = 1, generator=None,
+              seed_std: float = 1.0) -> PlanResult:
+        """MAP plan. init_mean: (B, N, D) or (N, D) (default: straight line, plus GP-bridge
+        perturbations for seeds > 1). Returns a PlanResult whose ``precision`` is the
+        Gauss–Newton Hessian at the solution (the Laplace approximation) and whose ``costs`` are
+        the MAP cost parts (total = prior + collision [+ limits]; ``entropy`` = ½ log det H is
+        reported but not part of the total)."""
+        t0 = time.perf_counter()
+        if init_mean is None:
+            x = initial_means(problem, seeds, seed_std, generator)
+        else:
+            x = torch.as_tensor(init_mean).to(dtype=problem.dtype, device=problem.device).detach().clone()
+            if x.ndim == 2:
+                x = x.unsqueeze(0)
+            if x.shape[1:] != (problem.n_states, problem.state_dim):
+                raise ValueError(f"init_mean must be (B, N, D) = (B, {problem.n_states}, {problem.state_dim}), got {tuple(x.shape)}")
+        B = x.shape[0]
+        if problem.batch_size not in (1, B):
+            problem = problem.repeat(B // problem.batch_size)
+        lam = torch.full((B,), self.damping, dtype=x.dtype, device=x.device)
+        cost = map_cost(problem, x)
+        hist = {k: [v.detach()] for k, v in cost.items()}
+        hist["damping"] = [lam.clone()]
+        done = torch.zeros(B, dtype=torch.bool, device=x.device)
+        it_done = 0
+        for it in range(self.iterations):
+            g, H = self.gauss_newton(problem, x)
+            dH = torch.diagonal(H.diag, dim1=-2, dim2=-1)
+            damped = BlockTridiag(H.diag + (lam[:, None, None] * dH).diag_embed(), H.lower)
+            dx = -damped.solve(g)
+            dx = torch.where(torch.isfinite(dx), dx, torch.zeros_like(dx))
+            x_new = x + dx
+            c_new = map_cost(problem, x_new)
+            better = (c_new["total"] < cost["total"]) & ~done
+            rel = (cost["total"] - c_new["total"]) / cost["total"].abs().clamp_min(1e-30)
+            x = torch.where(better[:, None, None], x_new, x)
+            cost = {k: torch.where(better, c_new[k], v) for k, v in cost.items()}
+            lam = torch.where(better, (lam / self.damping_down).clamp_min(self.min_damping),
+                              torch.where(done, lam, lam * self.damping_up))
+            done = done | (better & (rel < self.tol)) | (lam > self.max_damping)
+            for k, v in cost.items():
+                hist[k].append(v.detach())
+            hist["damping"].append(lam.clone())
+            it_done = it + 1
+            if bool(done.all()):
+                break
+        _, H = self.gauss_newton(problem, x)
+        chol = H.factor()
+        cov_diag, cov_lower = chol.selected_inverse()
+        costs = dict(cost)
+        costs["entropy"] = 0.5 * chol.logdet()
+        history = {k: torch.stack(v) for k, v in hist.items()}
+        return PlanResult(mean=x, precision=H, marginal_covariances=cov_diag, costs=costs, history=history,
+                          converged=done, iterations=it_done, problem=problem, temperature=1.0,
+                          wall_time=time.perf_counter() - t0, settings=self.settings(), cov_lower=cov_lower)

@@ -1,0 +1,235 @@
+"""The GVI objective and its natural-gradient ingredients for a Gaussian q = N(μ, Λ⁻¹).
+
+    V(μ, Λ) = (1/T) Σ_k E_q[ψ_k] + ½ log det Λ                              (SPEC §1)
+
+Linear factors (boundaries, GP prior) use closed forms; state factors (obstacles, limits, custom)
+use a quadrature rule over the Gaussian marginal of each tapped state z = M [x_i; x_{i+1}]:
+nodes z_p = m + L ξ_p, L = chol(Σ_z).  With E = Σ_p w_p ψ(z_p), Eξ = Σ_p w_p ξ_p ψ(z_p) and
+Eξξ = Σ_p w_p ξ_p ξ_pᵀ ψ(z_p), the per-tap derivatives of the paper (eqs. deriv1_k, deriv2_k) are
+
+    g_z = Σ_z⁻¹ E[(z − m) ψ] = L⁻ᵀ Eξ,
+    H_z = Σ_z⁻¹ E[(z − m)(z − m)ᵀ ψ] Σ_z⁻¹ − Σ_z⁻¹ E[ψ] = L⁻ᵀ (Eξξ − E·I) L⁻¹.
+
+Shapes: B batch, N support states, D = 2n, J taps per segment, r rows of a factor, P nodes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from ..linalg import BlockTridiag
+
+__all__ = ["Evaluation", "evaluate", "objective", "DEFAULT_CHUNK_NODES"]
+
+#: Quadrature nodes (taps × nodes × batch) evaluated in one robot/SDF call before chunking.
+DEFAULT_CHUNK_NODES = 262_144
+
+
+@dataclass
+class Moments:
+    """Quadrature moments of one state factor at every tap.
+
+    scale_tril: (B, N−1, J, r, r) L of the tap marginals; e: (B, N−1, J) E[ψ];
+    e_xi: (B, N−1, J, r); e_xixi: (B, N−1, J, r, r)."""
+
+    scale_tril: torch.Tensor
+    e: torch.Tensor
+    e_xi: torch.Tensor
+    e_xixi: torch.Tensor
+
+
+@dataclass
+class Evaluation:
+    """V and everything the natural-gradient step needs, at one (μ, Λ).
+
+    costs: dict of (B,) tensors (prior, collision, entropy, total, and one per extra factor name);
+    ok: (B,) Λ positive definite; cov_diag (B, N, D, D), cov_lower (B, N−1, D, D): blocks of Σ;
+    moments: per state factor, or None when derivatives were not requested."""
+
+    costs: dict
+    ok: torch.Tensor
+    cov_diag: torch.Tensor
+    cov_lower: torch.Tensor
+    moments: list | None = field(default=None)
+
+    def select(self, mask: torch.Tensor, other: "Evaluation") -> "Evaluation":
+        """Per batch element: self where mask (B,), else other."""
+        def w(a, b):
+            m = mask.reshape(-1, *([1] * (a.ndim - 1)))
+            return torch.where(m, a, b)
+        moments = None
+        if self.moments is not None and other.moments is not None:
+            moments = [Moments(*(w(getattr(a, f), getattr(b, f)) for f in ("scale_tril", "e", "e_xi", "e_xixi")))
+                       for a, b in zip(self.moments, other.moments)]
+        return Evaluation({k: w(v, other.costs[k]) for k, v in self.costs.items()}, w(self.ok, other.ok),
+                          w(self.cov_diag, other.cov_diag), w(self.cov_lower, other.cov_lower), moments)
+
+
+def _factor_moments(problem, factor, mean, cov_diag, cov_lower, rule, want_moments: bool, chunk_nodes: int):
+    """E[ψ] per tap (B, N−1, J) and, if asked, the moments for the derivatives."""
+    taps = problem.taps_of(factor)
+    rule = getattr(factor, "quadrature", None) or rule                  # a factor may bring its own rule
+    zm, zc = taps.marginals(mean, cov_diag, cov_lower, factor.rows)      # (B, S, J, r), (B, S, J, r, r)
+    L, info = torch.linalg.cholesky_ex(zc)
+    eye = torch.eye(factor.rows, dtype=zc.dtype, device=zc.device)
+    L = torch.where((info == 0)[..., None, None], L, eye)
+    xi, w = rule.nodes(factor.rows, dtype=mean.dtype, device=mean.device)  # (P, r), (P,)
+    mask = taps.mask.to(mean.dtype)                                         # (S, J)
+    B, S, J, r = zm.shape
+    P = xi.shape[0]
+    # chunk over segments so that B·s·J·P nodes per call stay below chunk_nodes
+    per_seg = max(B * J * P, 1)
+    step = max(1, min(S, chunk_nodes // per_seg))
+    es, exis, exixis = [], [], []
+    for s0 in range(0, S, step):
+        sl = slice(s0, s0 + step)
+        nodes = zm[:, sl, :, None, :] + torch.einsum("bsjrt,pt->bsjpr", L[:, sl], xi)   # (B, s, J, P, r)
+        psi = factor.psi(nodes) * mask[sl, :, None]                                     # (B, s, J, P)
+        wpsi = psi * w
+        es.append(wpsi.sum(-1))
+        if want_moments:
+            exi = wpsi @ xi                                                              # (B, s, J, r)
+            exis.append(exi)
+            exixis.append(torch.einsum("bsjp,pr,pt->bsjrt", wpsi, xi, xi))
+    e = torch.cat(es, 1)
+    if not want_moments:
+        return e, None
+    return e, Moments(L, e, torch.cat(exis, 1), torch.cat(exixis, 1))
+
+
+def evaluate(problem, mean: torch.Tensor, precision: BlockTridiag, temperature, rule, *,
+             want_moments: bool = True, chunk_nodes: int = DEFAULT_CHUNK_NODES) -> Evaluation:
+    """Evaluate V(μ, Λ) and its parts at temperature T.
+
+    Args:
+        problem: a :class:`~torch_gvimp.Problem`.
+        mean: (B, N, D) μ.
+        precision: Λ as a BlockTridiag with (B, N, D, D) blocks.
+        temperature: T > 0, a float or a (B,) tensor.
+        rule: quadrature rule for the state factors.
+    Returns:
+        :class:`Evaluation`; costs prior/collision/... are the (1/T)-weighted parts, so that
+        total = Σ parts + entropy.
+    """
+    chol = precision.factor()
+    cov_diag, cov_lower = chol.selected_inverse()
+    invT = 1.0 / torch.as_tensor(temperature, dtype=mean.dtype, device=mean.device)
+    costs = {"prior": invT * problem.expected_prior_cost(mean, cov_diag, cov_lower)}
+    moments = [] if want_moments else None
+    for f in problem.state_factors:
+        e, m = _factor_moments(problem, f, mean, cov_diag, cov_lower, rule, want_moments, chunk_nodes)
+        costs[f.name] = costs.get(f.name, 0) + invT * e.sum((-1, -2))
+        if want_moments:
+            moments.append(m)
+    costs["entropy"] = 0.5 * chol.logdet()
+    total = sum(v for k, v in costs.items())
+    costs["total"] = total
+    return Evaluation(costs, chol.ok, cov_diag, cov_lower, moments)
+
+
+class _PSDPart(torch.autograd.Function):
+    """S₊ = V max(Λ, 0) Vᵀ of a symmetric S = V Λ Vᵀ, with a backward that stays finite.
+
+    torch.linalg.eigh's own backward divides by λ_i − λ_j and returns NaN for repeated
+    eigenvalues (e.g. H_z = 0 at every tap away from the obstacles). The derivative of the
+    matrix function f(S) = S₊ is the Daleckii–Krein form  dS₊ = V (F ∘ (Vᵀ dS V)) Vᵀ  with the
+    divided differences F_ij = (f(λ_i) − f(λ_j)) / (λ_i − λ_j): 1 where both eigenvalues are
+    positive, 0 where neither is, and λ₊ / |λ_i − λ_j| ∈ (0, 1] where the signs differ (its
+    denominator is then ≥ the positive eigenvalue, so it never vanishes). F is symmetric, so the
+    backward has the same form."""
+
+    @staticmethod
+    def forward(ctx, S):
+        evals, evecs = torch.linalg.eigh(S)
+        ctx.save_for_backward(evals, evecs)
+        return (evecs * evals.clamp_min(0).unsqueeze(-2)) @ evecs.mT
+
+    @staticmethod
+    def backward(ctx, grad):
+        evals, evecs = ctx.saved_tensors
+        li, lj = evals.unsqueeze(-1), evals.unsqueeze(-2)
+        pi, pj = li > 0, lj > 0
+        mixed = pi ^ pj
+        den = torch.where(mixed, li - lj, torch.ones_like(li - lj))
+        F = torch.where(mixed, (li.clamp_min(0) - lj.clamp_min(0)) / den, (pi & pj).to(evals.dtype))
+        G = evecs.mT @ (0.5 * (grad + grad.mT)) @ evecs
+        return evecs @ (F * G) @ evecs.mT
+
+
+def psd_part(H: torch.Tensor) -> torch.Tensor:
+    """Positive semi-definite part of symmetric matrices (eigenvalues below zero set to zero).
+
+    Differentiable everywhere it is defined, including at repeated eigenvalues (see _PSDPart)."""
+    return _PSDPart.apply(0.5 * (H + H.mT))
+
+
+def natural_gradient(problem, mean: torch.Tensor, ev: Evaluation, temperature, hessian: str = "psd"):
+    """g = (1/T) Σ M_kᵀ g_k and H = (1/T) Σ M_kᵀ H_k M_k (block-tridiagonal) at an evaluation.
+
+    hessian: "psd" replaces each state factor's H_z by its PSD part before assembly (SPEC §1's
+    default), "stein" keeps the plain quadrature Hessian of the paper.
+    Returns g (B, N, D) and H (BlockTridiag)."""
+    B = mean.shape[0]
+    invT = 1.0 / torch.as_tensor(temperature, dtype=mean.dtype, device=mean.device)
+    invT_b = invT.reshape(-1, 1, 1) if invT.ndim else invT
+    diag, lower = problem.prior_precision(B)
+    g = problem.prior_gradient(mean)
+    lower = lower.clone()
+    for f, m in zip(problem.state_factors, ev.moments):
+        r = f.rows
+        eye = torch.eye(r, dtype=mean.dtype, device=mean.device)
+        gz = torch.linalg.solve_triangular(m.scale_tril.mT, m.e_xi.unsqueeze(-1), upper=True).squeeze(-1)
+        inner = m.e_xixi - m.e[..., None, None] * eye
+        Linv = torch.linalg.solve_triangular(m.scale_tril, eye.expand_as(m.scale_tril), upper=False)
+        Hz = Linv.mT @ inner @ Linv
+        Hz = 0.5 * (Hz + Hz.mT)
+        if hessian == "psd":
+            Hz = psd_part(Hz)
+        elif hessian != "stein":
+            raise ValueError(f"hessian must be 'psd' or 'stein', got {hessian!r}")
+        gf, df, lf = problem.taps_of(f).scatter(gz, Hz, r)
+        g = g + gf
+        diag = diag + df
+        lower = lower + lf
+    g = g * invT_b
+    s4 = invT.reshape(-1, 1, 1, 1) if invT.ndim else invT
+    return g, BlockTridiag(diag * s4, lower * s4)
+
+
+def objective(problem, mean: torch.Tensor, precision: BlockTridiag, temperature=1.0, quadrature=None) -> dict:
+    """V(μ, Λ) = (1/T) Σ_k E_q[ψ_k] + ½ log det Λ and its parts (SPEC §1).
+
+    Args:
+        problem: the :class:`~torch_gvimp.Problem`.
+        mean: (B, N, D) or (N, D) μ.
+        precision: :class:`~torch_gvimp.BlockTridiag` Λ.
+        temperature: T > 0.
+        quadrature: rule for the state factors (default ``GaussHermite(6)`` up to 3 dof, else
+            ``SparseGrid(2)``: the planner's default).
+    Returns:
+        dict of (B,) tensors: ``prior`` (boundary + GP), ``collision``, ``entropy`` = ½ log det Λ,
+        ``total`` = V, plus one entry per extra factor name; prior and collision carry the 1/T
+        weight, so ``total = prior + collision + entropy`` (+ extras). At T = 1, V equals
+        KL(q ‖ posterior) up to a constant.
+
+    Example:
+        >>> import torch, torch_gvimp as tg
+        >>> sdf = tg.SDFGrid.from_boxes([[0.0, 0.0]], [[2.0, 2.0]], origin=(-5, -5), shape=(101, 101), cell_size=0.1)
+        >>> p = tg.Problem(tg.PointRobot(dim=2, radius=0.5), sdf, start=[-4, 0.2], goal=[4, 0.0])
+        >>> mu = p.straight_line()
+        >>> lam = tg.BlockTridiag.identity(1, 15, 4, scale=20.0, dtype=torch.float64)
+        >>> parts = tg.objective(p, mu, lam, temperature=1.0, quadrature=tg.GaussHermite(degree=6))
+        >>> sorted(parts)
+        ['collision', 'entropy', 'prior', 'total']
+    """
+    from ..quadrature import as_rule
+    from .planner import default_quadrature
+
+    if temperature is None or not torch.all(torch.as_tensor(temperature) > 0):
+        raise ValueError(f"temperature must be > 0, got {temperature!r}")
+    if mean.ndim == 2:
+        mean = mean.unsqueeze(0)
+    rule = as_rule(quadrature) if quadrature is not None else default_quadrature(problem.dof)
+    ev = evaluate(problem, mean.to(problem.dtype), precision.to(problem.dtype), temperature, rule, want_moments=False)
+    return ev.costs

@@ -1,0 +1,292 @@
+"""The GVI-MP planner: natural-gradient descent on (μ, Λ) with per-element backtracking.
+
+One iteration at temperature T (SPEC §1, paper eqs. ngd_step, deltaSigma, backtracking):
+
+    g = (1/T) Σ_k M_kᵀ g_k,   H = (1/T) Σ_k M_kᵀ H_k M_k          (block-tridiagonal)
+    dΛ = H − Λ,               dμ = −H⁻¹ g
+    try s = γ^b, b = 1, 2, …, backtracks: accept the first (μ + s dμ, Λ + s dΛ) that is
+    positive definite and lowers V; each batch element keeps its own step and convergence flag.
+
+The first ``low_temp_iterations`` run at ``temperature``, the rest at ``high_temperature`` (low
+temperature planning, then high temperature re-planning).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import torch
+
+from ..linalg import BlockTridiag
+from ..quadrature import GaussHermite, QuadratureRule, SparseGrid, as_rule
+from .evaluate import DEFAULT_CHUNK_NODES, evaluate, natural_gradient
+from .result import PlanResult
+
+__all__ = ["GVIPlanner", "default_quadrature", "bridge_samples", "initial_means"]
+
+
+def default_quadrature(dof: int) -> QuadratureRule:
+    """GaussHermite(6) for up to 3 dof (36 nodes in 2-D), SparseGrid(2) (exact to degree 3,
+    2n + 1 nodes) above."""
+    return GaussHermite(degree=6) if dof <= 3 else SparseGrid(level=2)
+
+
+def bridge_samples(problem, k: int, generator=None) -> torch.Tensor:
+    """k zero-mean samples of the GP prior bridge (GP + boundary factors with zero targets):
+    (k, N, D). Added to the straight line they give smooth random initialisations that keep the
+    start and goal."""
+    diag, lower = problem.prior_precision(1)
+    chol = BlockTridiag(diag, lower).factor()
+    eps = torch.randn(1, k, problem.n_states, problem.state_dim, generator=generator,
+                      dtype=problem.dtype).to(problem.device)
+    return chol.sample(eps)[0]
+
+
+def initial_means(problem, seeds: int, seed_std: float = 1.0, generator=None) -> torch.Tensor:
+    """(Bp·seeds, N, D): per problem, the straight line first, then straight line + seed_std ×
+    bridge samples."""
+    line = problem.straight_line()                                  # (Bp, N, D)
+    if seeds == 1:
+        return line
+    noise = bridge_samples(problem, line.shape[0] * (seeds - 1), generator)
+    noise = noise.reshape(line.shape[0], seeds - 1, *line.shape[1:]) * seed_std
+    x = torch.cat([line.unsqueeze(1), line.unsqueeze(1) + noise], 1)
+    return x.reshape(-1, *line.shape[1:])
+
+
+@dataclass
+class GVIPlanner:
+    """Gaussian variational inference motion planner (Yu & Chen).
+
+    Args:
+        temperature: T of the first ``low_temp_iterations`` iterations.
+        high_temperature: T of the remaining iterations (None: stay at ``temperature``).
+        low_temp_iterations: iterations at the low temperature.
+        iterations: total iterations.
+        step_size: γ; backtracking tries s = γ, γ², …
+        backtracks: most step sizes tried per iteration.
+        quadrature: rule for the state factors (default: :func:`default_quadrature` of the dof).
+        init_precision: Λ₀ = init_precision·I.
+        hessian: "psd" (default; each obstacle factor's H_k replaced by its PSD part) or "stein"
+            (the paper's plain quadrature Hessian, can be indefinite).
+        tol: an element converges when its accepted step satisfies max|s dμ| ≤ tol (1 + max|μ|)
+            and max|s dΛ| ≤ tol max|Λ|, or when no step size lowers V.
+        seed_std: scale of the GP-bridge perturbation of seeds 1…B−1.
+        differentiable: fixed step s = γ every iteration, no line search and no early stop, so
+            autograd follows the unrolled iterations (the PSD variant keeps Λ positive definite
+            for any s ∈ (0, 1]).
+        chunk_nodes: quadrature nodes per robot/SDF call (memory bound).
+        progress: show a tqdm bar.
+
+    Example:
+        >>> import torch, torch_gvimp as tg
+        >>> sdf = tg.SDFGrid.from_boxes([[0.0, 0.0]], [[2.0, 2.0]], origin=(-5, -5), shape=(101, 101), cell_size=0.1)
+        >>> p = tg.Problem(tg.PointRobot(dim=2, radius=0.5), sdf, start=[-4, 0.2], goal=[4, 0.0], sigma_obs=0.01, epsilon=0.3)
+        >>> r = tg.GVIPlanner(iterations=10, low_temp_iterations=6).solve(p)
+        >>> bool(r.collision_free[0])
+        True
+    """
+
+    temperature: float = 10.0
+    high_temperature: float | None = 100.0
+    low_temp_iterations: int = 6
+    iterations: int = 15
+    step_size: float = 0.45
+    backtracks: int = 10
+    quadrature: QuadratureRule | str | None = None
+    init_precision: float = 20.0
+    hessian: str = "psd"
+    tol: float = 1e-10
+    seed_std: float = 1.0
+    differentiable: bool = False
+    chunk_nodes: int = DEFAULT_CHUNK_NODES
+    progress: bool = False
+    callback: object = field(default=None, repr=False)
+
+    def __post_init__(self):
+        for name in ("temperature",):
+            v = getattr(self, name)
+            if not (v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        if self.high_temperature is not None and not (self.high_temperature > 0):
+            raise ValueError(f"high_temperature must be > 0 (or None), got {self.high_temperature!r}")
+        if not isinstance(self.iterations, int) or self.iterations < 0:
+            raise ValueError(f"iterations must be an integer >= 0, got {self.iterations!r}")
+        if not isinstance(self.low_temp_iterations, int) or self.low_temp_iterations < 0:
+            raise ValueError(f"low_temp_iterations must be an integer >= 0, got {self.low_temp_iterations!r}")
+        if not (0 < self.step_size <= 1):
+            raise ValueError(f"step_size must be in (0, 1], got {self.step_size!r}")
+        if not isinstance(self.backtracks, int) or self.backtracks < 1:
+            raise ValueError(f"backtracks must be an integer >= 1, got {self.backtracks!r}")
+        if not (self.init_precision > 0):
+            raise ValueError(f"init_precision must be > 0, got {self.init_precision!r}")
+        if self.hessian not in ("psd", "stein"):
+            raise ValueError(f"hessian must be 'psd' or 'stein', got {self.hessian!r}")
+        if self.quadrature is not None:
+            self.quadrature = as_rule(self.quadrature)
+
+    # ------------------------------------------------------------------ schedule
+    def temperature_at(self, it: int) -> float:
+        """Temperature of iteration it (0-based)."""
+        if self.high_temperature is None or it < self.low_temp_iterations:
+            return self.temperature
+        return self.high_temperature
+
+    def rule_for(self, problem) -> QuadratureRule:
+        return self.quadrature if self.quadrature is not None else default_quadrature(problem.dof)
+
+    def settings(self) -> dict:
+        return {"temperature": self.temperature, "high_temperature": self.high_temperature,
+                "low_temp_iterations": self.low_temp_iterations, "iterations": self.iterations,
+                "step_size": self.step_size, "backtracks": self.backtracks, "quadrature": repr(self.quadrature),
+                "init_precision": self.init_precision, "hessian": self.hessian, "tol": self.tol}
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, problem, seeds: int = 1, init_mean: torch.Tensor | None = None,
+              init_precision: BlockTridiag | None = None, generator: torch.Generator | None = None) -> PlanResult:
+        """Plan: returns a :class:`PlanResult` with B = problem.batch_size × seeds elements
+        (or B = init_mean.shape[0]).
+
+        Args:
+            problem: the :class:`~torch_gvimp.Problem`.
+            seeds: plans per problem; seed 0 is the straight line, the others add GP-bridge samples.
+            init_mean: (B, N, D) or (N, D) initial means instead of seeds (a (B, N, n) tensor of
+                configurations gets finite-difference velocities).
+            init_precision: initial Λ (default init_precision·I).
+            generator: torch.Generator for the seed perturbations.
+        """
+        t0 = time.perf_counter()
+        if not isinstance(seeds, int) or seeds < 1:
+            raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
+        dtype, device = problem.dtype, problem.device
+        if init_mean is None:
+            mean = initial_means(problem, seeds, self.seed_std, generator)
+        else:
+            mean = self._check_init_mean(problem, init_mean)
+        B, N, D = mean.shape
+        if problem.batch_size not in (1, B):
+            if B % problem.batch_size:
+                raise ValueError(f"{B} initial means do not divide among {problem.batch_size} problems")
+            problem = problem.repeat(B // problem.batch_size)
+        rule = self.rule_for(problem)
+        if init_precision is None:
+            prec = BlockTridiag.identity(B, N, D, self.init_precision, dtype=dtype, device=device)
+        else:
+            prec = init_precision.to(dtype=dtype, device=device)
+            if prec.batch_size == 1 and B > 1:
+                prec = BlockTridiag(prec.diag.expand(B, -1, -1, -1).clone(), prec.lower.expand(B, -1, -1, -1).clone())
+            if prec.diag.shape != (B, N, D, D):
+                raise ValueError(f"init_precision blocks {tuple(prec.diag.shape)} do not match (B, N, D, D) = {(B, N, D, D)}")
+
+        ev_kw = dict(chunk_nodes=self.chunk_nodes)
+        T = self.temperature_at(0)
+        ev = evaluate(problem, mean, prec, T, rule, **ev_kw)
+        converged = torch.zeros(B, dtype=torch.bool, device=device)
+        hist = {k: [v.detach()] for k, v in ev.costs.items()}
+        hist["temperature"] = [torch.full((B,), T, dtype=dtype, device=device)]
+        hist["step"] = [torch.zeros(B, dtype=dtype, device=device)]
+        bar = None
+        if self.progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=self.iterations, desc="GVI-MP", leave=False)
+        it_done = 0
+        for it in range(self.iterations):
+            T_new = self.temperature_at(it)
+            if T_new != T:
+                T = T_new
+                ev = evaluate(problem, mean, prec, T, rule, **ev_kw)
+                converged = torch.zeros_like(converged)
+            if self.differentiable:
+                mean, prec, ev, step = self._fixed_step(problem, mean, prec, ev, T, rule, ev_kw)
+            else:
+                mean, prec, ev, step, converged = self._line_search(problem, mean, prec, ev, T, rule, ev_kw, converged)
+            it_done = it + 1
+            for k, v in ev.costs.items():
+                hist[k].append(v.detach())
+            hist["temperature"].append(torch.full((B,), T, dtype=dtype, device=device))
+            hist["step"].append(step.detach())
+            if bar is not None:
+                bar.set_postfix(T=T, total=f"{float(ev.costs['total'].min()):.4g}")
+                bar.update(1)
+            if self.callback is not None:
+                self.callback(it, mean, prec, ev)
+            if not self.differentiable and bool(converged.all()) and (
+                    self.high_temperature is None or it + 1 >= self.low_temp_iterations):
+                break
+        if bar is not None:
+            bar.close()
+        history = {k: torch.stack(v) for k, v in hist.items()}
+        return PlanResult(mean=mean, precision=prec, marginal_covariances=ev.cov_diag, costs=ev.costs, history=history,
+                          converged=converged, iterations=it_done, problem=problem, temperature=T,
+                          wall_time=time.perf_counter() - t0, settings=self.settings(), cov_lower=ev.cov_lower)
+
+    def _check_init_mean(self, problem, init_mean):
+        x = torch.as_tensor(init_mean).to(dtype=problem.dtype, device=problem.device)
+        if x.ndim == 2:
+            x = x.unsqueeze(0)
+        N, n = problem.n_states, problem.dof
+        if x.ndim != 3 or x.shape[1] != N or x.shape[2] not in (n, 2 * n):
+            raise ValueError(f"init_mean must be (B, N, D) = (B, {N}, {2 * n}) or (B, {N}, {n}), got {tuple(x.shape)}")
+        if not torch.isfinite(x).all():
+            raise ValueError("init_mean contains NaN or inf")
+        if x.shape[2] == n:
+            v = torch.gradient(x, spacing=problem.dt, dim=1)[0]
+            x = torch.cat([x, v], -1)
+        return x.clone()
+
+    def _step_direction(self, problem, mean, prec, ev, T):
+        g, H = natural_gradient(problem, mean, ev, T, self.hessian)
+        chol = H.factor()
+        dmu = -chol.solve(g)
+        if self.hessian == "stein" and not bool(chol.ok.all()):
+            general = -H.solve_general(g)
+            dmu = torch.where(chol.ok[:, None, None], dmu, general)
+        return dmu, H
+
+    def _fixed_step(self, problem, mean, prec, ev, T, rule, ev_kw):
+        dmu, H = self._step_direction(problem, mean, prec, ev, T)
+        s = self.step_size
+        mean = mean + s * dmu
+        prec = prec.lerp(H, s)
+        ev = evaluate(problem, mean, prec, T, rule, **ev_kw)
+        return mean, prec, ev, torch.full((mean.shape[0],), s, dtype=mean.dtype, device=mean.device)
+
+    def _line_search(self, problem, mean, prec, ev, T, rule, ev_kw, converged):
+        B = mean.shape[0]
+        dmu, H = self._step_direction(problem, mean, prec, ev, T)
+        dmu = torch.where(torch.isfinite(dmu), dmu, torch.zeros_like(dmu))
+        active = ~converged
+        accepted = torch.zeros_like(converged)
+        step = torch.zeros(B, dtype=mean.dtype, device=mean.device)
+        V0 = ev.costs["total"]
+        # V is a sum of parts of different sizes; a change below its rounding error is no change,
+        # so "lowers V" is read as "does not rise above V0's rounding error" (this lets the exact
+        # linear-Gaussian case converge to machine precision instead of stalling at ~1e-8).
+        roundoff = 16 * torch.finfo(mean.dtype).eps * sum(v.detach().abs() for k, v in ev.costs.items() if k != "total")
+        new_mean, new_prec, new_ev = mean, prec, ev
+        for b in range(1, self.backtracks + 1):
+            s = self.step_size ** b
+            cand_mean = mean + s * dmu
+            cand_prec = prec.lerp(H, s)
+            cand = evaluate(problem, cand_mean, cand_prec, T, rule, **ev_kw)
+            V = cand.costs["total"]
+            acc = active & ~accepted & cand.ok & torch.isfinite(V) & (V <= V0 + roundoff)
+            new_mean = torch.where(acc[:, None, None], cand_mean, new_mean)
+            new_prec = cand_prec.where(acc, new_prec)
+            new_ev = cand.select(acc, new_ev)
+            step = torch.where(acc, torch.full_like(step, s), step)
+            accepted = accepted | acc
+            if not bool((active & ~accepted).any()):
+                break
+        # convergence: tiny accepted steps, or no step size that lowers V
+        # Λ entries are compared with sqrt(Λ_aa Λ_bb), their Cauchy–Schwarz scale (scale free)
+        mu_scale = 1 + mean.abs().flatten(1).amax(-1)
+        dmu_max = (step[:, None, None] * dmu).abs().flatten(1).amax(-1)
+        dd = torch.diagonal(prec.diag, dim1=-2, dim2=-1).abs().sqrt()                  # (B, N, D)
+        rel_d = ((H.diag - prec.diag).abs() / (dd[..., :, None] * dd[..., None, :])).flatten(1).amax(-1)
+        if H.lower.numel():
+            rel_l = ((H.lower - prec.lower).abs() / (dd[:, 1:, :, None] * dd[:, :-1, None, :])).flatten(1).amax(-1)
+            rel_d = torch.maximum(rel_d, rel_l)
+        small = (dmu_max <= self.tol * mu_scale) & (step * rel_d <= self.tol)
+        converged = converged | (active & ~accepted) | (accepted & small)
+        return new_mean, new_prec, new_ev, step, converged

@@ -1,0 +1,173 @@
+"""Block cyclic (odd–even) reduction for SPD block-tridiagonal matrices.
+
+Same results as the sequential block Cholesky of :mod:`.blocktridiag` (log det, solves, selected
+inversion, sampling) with O(N·D³) work but only O(log N) sequential steps: each level
+eliminates every odd-indexed block at once, which leaves a block-tridiagonal Schur complement on
+the even blocks.  With L_i = chol(A_ii) of an odd block i, W⁻_i = L_i⁻¹ A[i, i−1] and
+W⁺_i = L_i⁻¹ A[i, i+1],
+
+    S[j, j]     = A[j, j] − W⁺_{j−1}ᵀ W⁺_{j−1} − W⁻_{j+1}ᵀ W⁻_{j+1}     (j even)
+    S[j+2, j]   = −W⁺_{j+1}ᵀ W⁻_{j+1}
+    log det A   = Σ_odd 2 log diag L_i + log det S.
+
+Selected inversion runs the levels backwards: with G^±_i = L_i⁻ᵀ W^±_i and the reduced Σ on the
+even blocks, Σ[i, i∓1] = −(G⁻_i Σ[i−1, ·] + G⁺_i Σ[i+1, ·]) and
+Σ[i, i] = L_i⁻ᵀ L_i⁻¹ − G⁻_i Σ[i−1, i] − G⁺_i Σ[i+1, i].
+
+A level with an even number of blocks is padded with one identity block that couples to nothing.
+Shapes: B batch, N blocks, D block size.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+__all__ = ["CyclicReduction", "cyclic_reduction"]
+
+
+def _tri(L, b, transpose=False):
+    if transpose:
+        return torch.linalg.solve_triangular(L.mT, b, upper=True)
+    return torch.linalg.solve_triangular(L, b, upper=False)
+
+
+@dataclass
+class _Level:
+    n: int               # blocks at this level before padding
+    padded: bool         # an identity block was appended (then dropped again from the evens)
+    L: torch.Tensor      # (B, m, D, D) Cholesky factors of the odd blocks (m = odd count)
+    Wm: torch.Tensor     # (B, m, D, D) L⁻¹ A[i, i−1]
+    Wp: torch.Tensor     # (B, m, D, D) L⁻¹ A[i, i+1]
+
+
+@dataclass
+class CyclicReduction:
+    """Factorisation of an SPD block-tridiagonal Λ by odd–even reduction.
+
+    Attributes:
+        levels: the eliminated odd blocks of each level; root: (B, D, D) Cholesky of the last
+        remaining block; ok: (B,) bool, True where Λ is positive definite."""
+
+    levels: list
+    root: torch.Tensor
+    ok: torch.Tensor
+    n_blocks: int
+
+    def logdet(self) -> torch.Tensor:
+        """log det Λ: (B,), NaN where not positive definite."""
+        ld = 2 * torch.diagonal(self.root, dim1=-2, dim2=-1).log().sum(-1)
+        for lv in self.levels:
+            ld = ld + 2 * torch.diagonal(lv.L, dim1=-2, dim2=-1).log().sum((-1, -2))
+        return torch.where(self.ok, ld, torch.full_like(ld, float("nan")))
+
+    def solve(self, b: torch.Tensor) -> torch.Tensor:
+        """Λ⁻¹ b: b (B, N, D) or (B, N, D, K)."""
+        vec = b.ndim == 3
+        if vec:
+            b = b.unsqueeze(-1)
+        cs, rhs = [], b
+        for lv in self.levels:
+            if rhs.shape[1] % 2 == 0:
+                rhs = torch.cat([rhs, torch.zeros_like(rhs[:, :1])], 1)
+            c = _tri(lv.L, rhs[:, 1::2])                                   # L_i⁻¹ b_i
+            cs.append(c)
+            ev = rhs[:, 0::2].clone()
+            ev[:, :-1] -= lv.Wm.mT @ c                                       # to the left even neighbour
+            ev[:, 1:] -= lv.Wp.mT @ c                                        # to the right even neighbour
+            rhs = ev[:, :-1] if lv.padded else ev
+        x = _tri(self.root, _tri(self.root, rhs[:, 0]), transpose=True).unsqueeze(1)
+        for lv, c in zip(reversed(self.levels), reversed(cs)):
+            if lv.padded:
+                x = torch.cat([x, torch.zeros_like(x[:, :1])], 1)
+            xo = _tri(lv.L, c - lv.Wm @ x[:, :-1] - lv.Wp @ x[:, 1:], transpose=True)
+            full = x.new_zeros(x.shape[0], 2 * x.shape[1] - 1, *x.shape[2:])
+            full[:, 0::2] = x
+            full[:, 1::2] = xo
+            x = full[:, : lv.n]
+        return x.squeeze(-1) if vec else x
+
+    def sample(self, eps: torch.Tensor) -> torch.Tensor:
+        """Samples of N(0, Λ⁻¹) from standard-normal ε: (B, K, N, D) → (B, K, N, D).
+
+        The elimination order is a permuted block Cholesky Λ = P Lₚ Lₚᵀ Pᵀ, so
+        x_odd = L_i⁻ᵀ (ε_i − W⁻_i x_{i−1} − W⁺_i x_{i+1}) with the even blocks sampled first."""
+        z = eps.permute(0, 2, 3, 1)                                          # (B, N, D, K)
+        es, cur = [], z
+        for lv in self.levels:
+            if cur.shape[1] % 2 == 0:
+                cur = torch.cat([cur, torch.zeros_like(cur[:, :1])], 1)
+            es.append(cur[:, 1::2])
+            cur = cur[:, 0::2][:, :-1] if lv.padded else cur[:, 0::2]
+        x = _tri(self.root, cur[:, 0], transpose=True).unsqueeze(1)
+        for lv, e in zip(reversed(self.levels), reversed(es)):
+            if lv.padded:
+                x = torch.cat([x, torch.zeros_like(x[:, :1])], 1)
+            xo = _tri(lv.L, e - lv.Wm @ x[:, :-1] - lv.Wp @ x[:, 1:], transpose=True)
+            full = x.new_zeros(x.shape[0], 2 * x.shape[1] - 1, *x.shape[2:])
+            full[:, 0::2] = x
+            full[:, 1::2] = xo
+            x = full[:, : lv.n]
+        return x.permute(0, 3, 1, 2)
+
+    def selected_inverse(self):
+        """(Σ[i,i] (B, N, D, D), Σ[i+1,i] (B, N−1, D, D)) of Σ = Λ⁻¹."""
+        Ri = _tri(self.root, torch.eye(self.root.shape[-1], dtype=self.root.dtype, device=self.root.device).expand_as(self.root))
+        Sd = (Ri.mT @ Ri).unsqueeze(1)                                       # (B, 1, D, D)
+        Sl = Sd.new_zeros(Sd.shape[0], 0, *Sd.shape[2:])
+        for lv in reversed(self.levels):
+            if lv.padded:                                                    # Σ of the pad: uncoupled, its value is unused
+                Sd = torch.cat([Sd, torch.zeros_like(Sd[:, :1])], 1)
+                Sl = torch.cat([Sl, torch.zeros_like(Sd[:, :1])], 1)
+            eye = torch.eye(lv.L.shape[-1], dtype=lv.L.dtype, device=lv.L.device).expand_as(lv.L)
+            Li = _tri(lv.L, eye)                                             # L_i⁻¹
+            Gm, Gp = Li.mT @ lv.Wm, Li.mT @ lv.Wp                            # L⁻ᵀ W^∓
+            S_ll, S_rr = Sd[:, :-1], Sd[:, 1:]                               # neighbours of each odd block
+            S_rl = Sl                                                        # Σ[r, l] (reduced off-diagonal)
+            S_il = -(Gm @ S_ll + Gp @ S_rl)                                  # Σ[i, i−1]
+            S_ir = -(Gm @ S_rl.mT + Gp @ S_rr)                               # Σ[i, i+1]
+            S_ii = Li.mT @ Li - Gm @ S_il.mT - Gp @ S_ir.mT
+            B, ne = Sd.shape[:2]
+            n_full = 2 * ne - 1
+            d = Sd.new_zeros(B, n_full, *Sd.shape[2:])
+            d[:, 0::2] = Sd
+            d[:, 1::2] = 0.5 * (S_ii + S_ii.mT)
+            lo = Sd.new_zeros(B, n_full - 1, *Sd.shape[2:])
+            lo[:, 0::2] = S_il                                               # Σ[i, i−1] sits at lower index i−1
+            lo[:, 1::2] = S_ir.mT                                            # Σ[i+1, i]
+            Sd, Sl = d[:, : lv.n], lo[:, : lv.n - 1]
+        return Sd, Sl
+
+
+def cyclic_reduction(diag: torch.Tensor, lower: torch.Tensor) -> CyclicReduction:
+    """Factor Λ with blocks diag (B, N, D, D) and lower (B, N−1, D, D) by odd–even reduction."""
+    B, N, D, _ = diag.shape
+    eye = torch.eye(D, dtype=diag.dtype, device=diag.device)
+    ok = torch.ones(B, dtype=torch.bool, device=diag.device)
+    levels = []
+    d, lo = diag, lower
+    while d.shape[1] > 1:
+        n = d.shape[1]
+        padded = n % 2 == 0
+        if padded:                                                           # pad: identity block, no coupling
+            d = torch.cat([d, eye.expand(B, 1, D, D)], 1)
+            lo = torch.cat([lo, lo.new_zeros(B, 1, D, D)], 1)
+        L, info = torch.linalg.cholesky_ex(d[:, 1::2])
+        good = info == 0
+        ok = ok & good.all(-1)
+        L = torch.where(good[..., None, None], L, eye)
+        Wm = _tri(L, lo[:, 0::2])                    # A[i, i−1] = lower[i−1], i odd → lower[0::2]
+        Wp = _tri(L, lo[:, 1::2].mT)                 # A[i, i+1] = lower[i]ᵀ
+        ev = d[:, 0::2].clone()
+        ev[:, 1:] -= Wp.mT @ Wp                      # even j = i+1 loses W⁺ᵀW⁺ of odd i = j−1
+        ev[:, :-1] -= Wm.mT @ Wm                     # even j = i−1 loses W⁻ᵀW⁻ of odd i = j+1
+        new_lo = -(Wp.mT @ Wm)                       # S[i+1, i−1]
+        levels.append(_Level(n, padded, L, Wm, Wp))
+        if padded:                                   # the pad stays uncoupled: drop it again
+            ev, new_lo = ev[:, :-1], new_lo[:, :-1]
+        d, lo = ev, new_lo
+    root, info = torch.linalg.cholesky_ex(d[:, 0])
+    good = info == 0
+    ok = ok & good
+    root = torch.where(good[:, None, None], root, eye)
+    return CyclicReduction(levels, root, ok, N)

@@ -1,0 +1,11 @@
+"""Quadrature rules for Gaussian expectations: tensor Gauss–Hermite, sparse grids, sigma points."""
+
+from torch_gvimp.quadrature.rules import (
+    GaussHermite,
+    QuadratureRule,
+    SparseGrid,
+    SphericalCubature,
+    as_rule,
+)
+
+__all__ = ["QuadratureRule", "GaussHermite", "SparseGrid", "SphericalCubature", "as_rule"]
