@@ -170,7 +170,7 @@ class Problem:
         limits = getattr(self.robot, "joint_limits", None)
         if limits is None:
             return
-        lo, hi = (x.to(self.dtype, self.device) for x in limits)
+        lo, hi = (torch.as_tensor(x).to(dtype=self.dtype, device=self.device) for x in limits)
         for name, s in (("start", self.start_state), ("goal", self.goal_state)):
             q = s[:, : self.dof]
             bad = ((q < lo - 1e-9) | (q > hi + 1e-9)).any(0)

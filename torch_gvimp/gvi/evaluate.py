@@ -134,10 +134,16 @@ class _PSDPart(torch.autograd.Function):
     torch.linalg.eigh's own backward divides by λ_i − λ_j and returns NaN for repeated
     eigenvalues (e.g. H_z = 0 at every tap away from the obstacles). The derivative of the
     matrix function f(S) = S₊ is the Daleckii–Krein form  dS₊ = V (F ∘ (Vᵀ dS V)) Vᵀ  with the
-    divided differences F_ij = (f(λ_i) − f(λ_j)) / (λ_i − λ_j): 1 where both eigenvalues are
-    positive, 0 where neither is, and λ₊ / |λ_i − λ_j| ∈ (0, 1] where the signs differ (its
-    denominator is then ≥ the positive eigenvalue, so it never vanishes). F is symmetric, so the
-    backward has the same form."""
+    divided differences F_ij = (f(λ_i) − f(λ_j)) / (λ_i − λ_j), and F_ij = f'(λ_i) where
+    λ_i = λ_j: 1 where both eigenvalues are positive, 0 where neither is, λ₊ / |λ_i − λ_j| ∈ (0, 1]
+    where the signs differ (its denominator is then ≥ the positive eigenvalue). F is symmetric,
+    so the backward has the same form.
+
+    At an eigenvalue 0, f is not differentiable; this happens generically here (an axis-aligned
+    box face makes the obstacle cost constant along the face, so H_z has an exact zero
+    eigenvalue, computed as ±1e-13). Eigenvalues within √eps·max|λ| of 0 are taken as 0 and get
+    f'(0) = ½: the derivative of (f(S + tE) − f(S − tE)) / 2t, which is linear in E, so the
+    gradient then equals what central finite differences measure."""
 
     @staticmethod
     def forward(ctx, S):
@@ -148,11 +154,13 @@ class _PSDPart(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad):
         evals, evecs = ctx.saved_tensors
-        li, lj = evals.unsqueeze(-1), evals.unsqueeze(-2)
-        pi, pj = li > 0, lj > 0
-        mixed = pi ^ pj
-        den = torch.where(mixed, li - lj, torch.ones_like(li - lj))
-        F = torch.where(mixed, (li.clamp_min(0) - lj.clamp_min(0)) / den, (pi & pj).to(evals.dtype))
+        tol = torch.finfo(evals.dtype).eps ** 0.5 * evals.abs().amax(-1, keepdim=True)
+        lam = torch.where(evals.abs() <= tol, torch.zeros_like(evals), evals)
+        fprime = torch.where(lam > 0, 1.0, torch.where(lam < 0, 0.0, 0.5)).to(evals.dtype)
+        li, lj = lam.unsqueeze(-1), lam.unsqueeze(-2)
+        same = li == lj
+        den = torch.where(same, torch.ones_like(li - lj), li - lj)
+        F = torch.where(same, fprime.unsqueeze(-1).expand_as(den), (li.clamp_min(0) - lj.clamp_min(0)) / den)
         G = evecs.mT @ (0.5 * (grad + grad.mT)) @ evecs
         return evecs @ (F * G) @ evecs.mT
 
@@ -206,7 +214,7 @@ def objective(problem, mean: torch.Tensor, precision: BlockTridiag, temperature=
         precision: :class:`~torch_gvimp.BlockTridiag` Λ.
         temperature: T > 0.
         quadrature: rule for the state factors (default ``GaussHermite(6)`` up to 3 dof, else
-            ``SparseGrid(2)``: the planner's default).
+            ``SphericalCubature()``: the planner's default).
     Returns:
         dict of (B,) tensors: ``prior`` (boundary + GP), ``collision``, ``entropy`` = ½ log det Λ,
         ``total`` = V, plus one entry per extra factor name; prior and collision carry the 1/T

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import torch
 
 from ..linalg import BlockTridiag
-from ..quadrature import GaussHermite, QuadratureRule, SparseGrid, as_rule
+from ..quadrature import GaussHermite, QuadratureRule, SphericalCubature, as_rule
 from .evaluate import DEFAULT_CHUNK_NODES, evaluate, natural_gradient
 from .result import PlanResult
 
@@ -26,9 +26,15 @@ __all__ = ["GVIPlanner", "default_quadrature", "bridge_samples", "initial_means"
 
 
 def default_quadrature(dof: int) -> QuadratureRule:
-    """GaussHermite(6) for up to 3 dof (36 nodes in 2-D), SparseGrid(2) (exact to degree 3,
-    2n + 1 nodes) above."""
-    return GaussHermite(degree=6) if dof <= 3 else SparseGrid(level=2)
+    """GaussHermite(6) for up to 3 dof (36 nodes in 2-D), SphericalCubature() above (degree 3,
+    2n nodes, all weights positive).
+
+    Why not SparseGrid(2), which is exact to the same degree with 2n + 1 nodes: its centre weight
+    is 1 − n (−6 in 7-D), and with negative weights the quadrature of a nonnegative hinge cost can
+    turn negative and the assembled Hessian loses its meaning; on ``wam_desk`` the sparse grid
+    ends 6 cm in collision while the spherical rule ends 15 cm clear (scripts/bench.py reports
+    both)."""
+    return GaussHermite(degree=6) if dof <= 3 else SphericalCubature()
 
 
 def bridge_samples(problem, k: int, generator=None) -> torch.Tensor:
@@ -271,6 +277,12 @@ class GVIPlanner:
             cand = evaluate(problem, cand_mean, cand_prec, T, rule, **ev_kw)
             V = cand.costs["total"]
             acc = active & ~accepted & cand.ok & torch.isfinite(V) & (V <= V0 + roundoff)
+            if b == 1 and bool(acc.all()):
+                # the common case: every element takes the first step; nothing to merge
+                new_mean, new_prec, new_ev = cand_mean, cand_prec, cand
+                step = torch.full_like(step, s)
+                accepted = acc
+                break
             new_mean = torch.where(acc[:, None, None], cand_mean, new_mean)
             new_prec = cand_prec.where(acc, new_prec)
             new_ev = cand.select(acc, new_ev)

@@ -26,6 +26,12 @@ import torch
 __all__ = ["CyclicReduction", "cyclic_reduction"]
 
 
+def _interleave(even, odd):
+    """[e0, o0, e1, o1, …, e_m] along axis 1 from even (B, m+1, ...) and odd (B, m, ...)."""
+    pairs = torch.stack([even[:, :-1], odd], 2).flatten(1, 2)
+    return torch.cat([pairs, even[:, -1:]], 1)
+
+
 def _tri(L, b, transpose=False):
     if transpose:
         return torch.linalg.solve_triangular(L.mT, b, upper=True)
@@ -37,6 +43,7 @@ class _Level:
     n: int               # blocks at this level before padding
     padded: bool         # an identity block was appended (then dropped again from the evens)
     L: torch.Tensor      # (B, m, D, D) Cholesky factors of the odd blocks (m = odd count)
+    Linv: torch.Tensor   # (B, m, D, D) their inverses (matmuls are cheaper than triangular solves)
     Wm: torch.Tensor     # (B, m, D, D) L⁻¹ A[i, i−1]
     Wp: torch.Tensor     # (B, m, D, D) L⁻¹ A[i, i+1]
 
@@ -70,7 +77,7 @@ class CyclicReduction:
         for lv in self.levels:
             if rhs.shape[1] % 2 == 0:
                 rhs = torch.cat([rhs, torch.zeros_like(rhs[:, :1])], 1)
-            c = _tri(lv.L, rhs[:, 1::2])                                   # L_i⁻¹ b_i
+            c = lv.Linv @ rhs[:, 1::2]                                      # L_i⁻¹ b_i
             cs.append(c)
             ev = rhs[:, 0::2].clone()
             ev[:, :-1] -= lv.Wm.mT @ c                                       # to the left even neighbour
@@ -80,11 +87,8 @@ class CyclicReduction:
         for lv, c in zip(reversed(self.levels), reversed(cs)):
             if lv.padded:
                 x = torch.cat([x, torch.zeros_like(x[:, :1])], 1)
-            xo = _tri(lv.L, c - lv.Wm @ x[:, :-1] - lv.Wp @ x[:, 1:], transpose=True)
-            full = x.new_zeros(x.shape[0], 2 * x.shape[1] - 1, *x.shape[2:])
-            full[:, 0::2] = x
-            full[:, 1::2] = xo
-            x = full[:, : lv.n]
+            xo = lv.Linv.mT @ (c - lv.Wm @ x[:, :-1] - lv.Wp @ x[:, 1:])
+            x = _interleave(x, xo)[:, : lv.n]
         return x.squeeze(-1) if vec else x
 
     def sample(self, eps: torch.Tensor) -> torch.Tensor:
@@ -103,11 +107,8 @@ class CyclicReduction:
         for lv, e in zip(reversed(self.levels), reversed(es)):
             if lv.padded:
                 x = torch.cat([x, torch.zeros_like(x[:, :1])], 1)
-            xo = _tri(lv.L, e - lv.Wm @ x[:, :-1] - lv.Wp @ x[:, 1:], transpose=True)
-            full = x.new_zeros(x.shape[0], 2 * x.shape[1] - 1, *x.shape[2:])
-            full[:, 0::2] = x
-            full[:, 1::2] = xo
-            x = full[:, : lv.n]
+            xo = lv.Linv.mT @ (e - lv.Wm @ x[:, :-1] - lv.Wp @ x[:, 1:])
+            x = _interleave(x, xo)[:, : lv.n]
         return x.permute(0, 3, 1, 2)
 
     def selected_inverse(self):
@@ -119,22 +120,16 @@ class CyclicReduction:
             if lv.padded:                                                    # Σ of the pad: uncoupled, its value is unused
                 Sd = torch.cat([Sd, torch.zeros_like(Sd[:, :1])], 1)
                 Sl = torch.cat([Sl, torch.zeros_like(Sd[:, :1])], 1)
-            eye = torch.eye(lv.L.shape[-1], dtype=lv.L.dtype, device=lv.L.device).expand_as(lv.L)
-            Li = _tri(lv.L, eye)                                             # L_i⁻¹
+            Li = lv.Linv
             Gm, Gp = Li.mT @ lv.Wm, Li.mT @ lv.Wp                            # L⁻ᵀ W^∓
             S_ll, S_rr = Sd[:, :-1], Sd[:, 1:]                               # neighbours of each odd block
             S_rl = Sl                                                        # Σ[r, l] (reduced off-diagonal)
             S_il = -(Gm @ S_ll + Gp @ S_rl)                                  # Σ[i, i−1]
             S_ir = -(Gm @ S_rl.mT + Gp @ S_rr)                               # Σ[i, i+1]
             S_ii = Li.mT @ Li - Gm @ S_il.mT - Gp @ S_ir.mT
-            B, ne = Sd.shape[:2]
-            n_full = 2 * ne - 1
-            d = Sd.new_zeros(B, n_full, *Sd.shape[2:])
-            d[:, 0::2] = Sd
-            d[:, 1::2] = 0.5 * (S_ii + S_ii.mT)
-            lo = Sd.new_zeros(B, n_full - 1, *Sd.shape[2:])
-            lo[:, 0::2] = S_il                                               # Σ[i, i−1] sits at lower index i−1
-            lo[:, 1::2] = S_ir.mT                                            # Σ[i+1, i]
+            d = _interleave(Sd, 0.5 * (S_ii + S_ii.mT))
+            # lower blocks: Σ[i, i−1] sits at index i−1 (even), Σ[i+1, i] at index i (odd)
+            lo = torch.stack([S_il, S_ir.mT], 2).flatten(1, 2)
             Sd, Sl = d[:, : lv.n], lo[:, : lv.n - 1]
         return Sd, Sl
 
@@ -156,13 +151,16 @@ def cyclic_reduction(diag: torch.Tensor, lower: torch.Tensor) -> CyclicReduction
         good = info == 0
         ok = ok & good.all(-1)
         L = torch.where(good[..., None, None], L, eye)
-        Wm = _tri(L, lo[:, 0::2])                    # A[i, i−1] = lower[i−1], i odd → lower[0::2]
-        Wp = _tri(L, lo[:, 1::2].mT)                 # A[i, i+1] = lower[i]ᵀ
+        Linv = torch.linalg.solve_triangular(L, eye.expand_as(L), upper=False)
+        # [W⁻ W⁺] = L⁻¹ [A[i, i−1], A[i, i+1]]  (A[i, i−1] = lower[i−1], A[i, i+1] = lower[i]ᵀ)
+        W = Linv @ torch.cat([lo[:, 0::2], lo[:, 1::2].mT], -1)
+        Wm, Wp = W[..., :D], W[..., D:]
+        WtW = W.mT @ W                                # [[W⁻ᵀW⁻, W⁻ᵀW⁺], [W⁺ᵀW⁻, W⁺ᵀW⁺]]
         ev = d[:, 0::2].clone()
-        ev[:, 1:] -= Wp.mT @ Wp                      # even j = i+1 loses W⁺ᵀW⁺ of odd i = j−1
-        ev[:, :-1] -= Wm.mT @ Wm                     # even j = i−1 loses W⁻ᵀW⁻ of odd i = j+1
-        new_lo = -(Wp.mT @ Wm)                       # S[i+1, i−1]
-        levels.append(_Level(n, padded, L, Wm, Wp))
+        ev[:, 1:] -= WtW[..., D:, D:]                 # even j = i+1 loses W⁺ᵀW⁺ of odd i = j−1
+        ev[:, :-1] -= WtW[..., :D, :D]                # even j = i−1 loses W⁻ᵀW⁻ of odd i = j+1
+        new_lo = -WtW[..., D:, :D]                    # S[i+1, i−1] = −W⁺ᵀ W⁻
+        levels.append(_Level(n, padded, L, Linv, Wm, Wp))
         if padded:                                   # the pad stays uncoupled: drop it again
             ev, new_lo = ev[:, :-1], new_lo[:, :-1]
         d, lo = ev, new_lo

@@ -122,7 +122,7 @@ _SPECS = {
         pairs=[((-0.8, -1.70, 1.64, 1.29, 1.1, -0.106, 2.2), (-0.0, 0.94, 0.0, 1.6, 0.0, -0.919, 1.55))],
         problem=dict(n_states=25, total_time=4.0, qc=0.8, sigma_obs=2e-4, epsilon=0.15),
         planner=dict(temperature=10.0, high_temperature=100.0, low_temp_iterations=20, iterations=30, step_size=0.35,
-                     backtracks=10, quadrature="sparse2", init_precision=20.0),
+                     backtracks=10, quadrature="sphere3", init_precision=20.0),
         description="Barrett WAM at a desk with a shelf (3-D, 300³ cells of 1 cm)"),
 }
 
@@ -132,13 +132,44 @@ def available() -> dict:
     return {k: v["description"] for k, v in _SPECS.items()}
 
 
+def cache_dir():
+    """Folder of the on-disk SDF cache: $TORCH_GVIMP_CACHE, else ~/.cache/torch_gvimp."""
+    import os
+    from pathlib import Path
+    return Path(os.environ.get("TORCH_GVIMP_CACHE", Path.home() / ".cache" / "torch_gvimp"))
+
+
+def _grid_for(name, spec, centers, sizes):
+    """Build the scene's SDF; grids of more than 1e6 nodes are cached on disk (keyed by a hash of
+    the boxes and the grid layout, so an edited scene never reads a stale file)."""
+    import hashlib
+    import json
+    import math
+    from ..sdf import SDFGrid
+    g = spec["grid"]
+    if math.prod(g["shape"]) <= 1_000_000:
+        return SDFGrid.from_boxes(centers, sizes, origin=g["origin"], shape=g["shape"], cell_size=g["cell_size"])
+    key = hashlib.sha256(json.dumps([spec["boxes"], g], sort_keys=True, default=list).encode()).hexdigest()[:16]
+    path = cache_dir() / f"{name}-{key}.npz"
+    if path.exists():
+        try:
+            return SDFGrid.load(path)
+        except (ValueError, OSError):
+            pass                                    # unreadable cache: rebuild it
+    sdf = SDFGrid.from_boxes(centers, sizes, origin=g["origin"], shape=g["shape"], cell_size=g["cell_size"])
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        sdf.save(path)
+    except OSError:
+        pass                                        # read-only home: stay in memory
+    return sdf
+
+
 @functools.lru_cache(maxsize=None)
 def _build(name: str) -> Scene:
-    from ..sdf import SDFGrid
     spec = _SPECS[name]
     centers, sizes = _boxes(spec["boxes"])
-    g = spec["grid"]
-    sdf = SDFGrid.from_boxes(centers, sizes, origin=g["origin"], shape=g["shape"], cell_size=g["cell_size"])
+    sdf = _grid_for(name, spec, centers, sizes)
     return Scene(name=name, sdf=sdf, boxes=(centers, sizes), robot=spec["robot"], robot_kwargs=dict(spec["robot_kwargs"]),
                  pairs=[tuple(map(list, p)) for p in spec["pairs"]], problem=dict(spec["problem"]),
                  planner=dict(spec["planner"]), description=spec["description"])

@@ -1,0 +1,69 @@
+"""Robots shipped in the repository's ``robots/`` folder, loadable by name.
+
+The folder is ``<repo>/robots`` (found from this package as ``Path(__file__).parents[2]``), or the
+folder named by the environment variable ``TORCH_GVIMP_ROBOTS``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable
+
+from .base import Robot
+from .point import PointRobot
+from .urdf import URDFRobot
+
+ENV_VAR = "TORCH_GVIMP_ROBOTS"
+
+
+def robots_dir() -> Path:
+    """The folder holding the shipped robots (``$TORCH_GVIMP_ROBOTS`` overrides the repository's)."""
+    override = os.environ.get(ENV_VAR)
+    if override:
+        return Path(override).expanduser().resolve()
+    return Path(__file__).resolve().parents[2] / "robots"
+
+
+def _urdf(folder: str, urdf: str, **defaults) -> Callable[..., Robot]:
+    def make(**kw) -> Robot:
+        base = robots_dir() / folder
+        args = dict(spheres=base / "spheres.yaml", **defaults)
+        args.update(kw)
+        return URDFRobot(base / urdf, **args)
+
+    return make
+
+
+_REGISTRY: dict[str, tuple[str, Callable[..., Robot]]] = {
+    "wam": (
+        "7-DOF Barrett WAM from its DH parameters, 16 collision spheres (SPEC.md section 2)",
+        _urdf("wam", "wam.urdf"),
+    ),
+    "planar_2link": (
+        "planar arm, two revolute links of 0.5 m, 21 spheres of radius 0.05 every 0.05 m, 2D workspace",
+        _urdf("planar_2link", "planar_2link.urdf", workspace_dim=2),
+    ),
+    "point2d": ("point robot in the plane: one sphere at q (keyword radius, default 1.0)",
+                lambda **kw: PointRobot(dim=2, **kw)),
+    "point3d": ("point robot in space: one sphere at q (keyword radius, default 1.0)",
+                lambda **kw: PointRobot(dim=3, **kw)),
+}
+
+
+def available() -> dict[str, str]:
+    """name -> one-line description of every robot :func:`load` knows."""
+    return {name: desc for name, (desc, _) in _REGISTRY.items()}
+
+
+def load(name: str, **kw) -> Robot:
+    """Load a shipped robot by name; keyword arguments go to its constructor.
+
+    Example:
+        >>> load("point2d", radius=1.5).num_spheres
+        1
+    """
+    entry = _REGISTRY.get(name)
+    if entry is None:
+        raise ValueError(f"unknown robot {name!r}; known robots: {', '.join(_REGISTRY)}")
+    return entry[1](**kw)
