@@ -65,7 +65,7 @@ class Problem:
 
     def __init__(self, robot, sdf, start, goal, n_states: int = 15, total_time: float = 2.5, qc=0.8,
                  sigma_obs=0.0035, epsilon=0.7, boundary_cov=1e-4, *, goal_cov=None, interpolation: int = 0,
-                 extra_factors=(), joint_limits="auto", limit_margin: float = 0.0, limit_sigma: float = 1e-4,
+                 extra_factors=(), joint_limits="auto", limit_margin: float = 0.0, limit_sigma: float = 1e-6,
                  velocity_limit=None, velocity_sigma: float = 1e-3, dtype=None, device=None,
                  warn_collisions: bool = True):
         if dtype is None:
