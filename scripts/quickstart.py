@@ -24,7 +24,7 @@ def main():
         t0 = time.perf_counter()
         result = planner.solve(problem)
         dt = time.perf_counter() - t0
-        free = bool((problem.sdf(result.mean[0, 1:-1]) > 0).all())
+        free = bool((problem.sdf(result.mean[0, 1:-1, :2]) > 0).all())
         c = {k: round(float(v), 3) for k, v in result.costs.items()}
         print(f"pair {i}: {scene.pairs[i][0]} -> {scene.pairs[i][1]}  centre path clear: {free}  "
               f"costs {c}  {dt * 1000:.0f} ms")

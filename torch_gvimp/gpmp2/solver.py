@@ -19,6 +19,7 @@ import torch
 from ..gvi.planner import initial_means
 from ..gvi.result import PlanResult
 from ..linalg import BlockTridiag
+from ..threads import thread_budget
 
 __all__ = ["GPMP2", "map_cost"]
 
@@ -60,6 +61,7 @@ class GPMP2:
             ``damping_down`` on an accepted one (per batch element).
         tol: stop an element when its relative cost decrease falls below tol.
         min_damping, max_damping: bounds on λ (an element whose λ exceeds the maximum stops).
+        num_threads: torch threads during the solve (None: one thread for small CPU problems).
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -77,6 +79,7 @@ class GPMP2:
     min_damping: float = 1e-9
     max_damping: float = 1e8
     tol: float = 1e-8
+    num_threads: int | None = None
 
     def __post_init__(self):
         if not isinstance(self.iterations, int) or self.iterations < 0:
@@ -114,6 +117,12 @@ class GPMP2:
         Gauss–Newton Hessian at the solution (the Laplace approximation) and whose ``costs`` are
         the MAP cost parts (total = prior + collision [+ limits]; ``entropy`` = ½ log det H is
         reported but not part of the total)."""
+        B = seeds * problem.batch_size if init_mean is None else (1 if torch.as_tensor(init_mean).ndim == 2 else len(init_mean))
+        work = B * problem.n_states * problem.taps.num_taps * getattr(problem.robot, "num_spheres", 1)
+        with thread_budget(self.num_threads, work, problem.device):
+            return self._solve(problem, init_mean, seeds, generator, seed_std)
+
+    def _solve(self, problem, init_mean, seeds, generator, seed_std) -> PlanResult:
         t0 = time.perf_counter()
         if init_mean is None:
             x = initial_means(problem, seeds, seed_std, generator)

@@ -20,6 +20,7 @@ import torch
 from ..linalg import BlockTridiag
 from ..quadrature import GaussHermite, QuadratureRule, SphericalCubature, as_rule
 from .evaluate import DEFAULT_CHUNK_NODES, evaluate, natural_gradient
+from ..threads import thread_budget
 from .result import PlanResult
 
 __all__ = ["GVIPlanner", "default_quadrature", "bridge_samples", "initial_means"]
@@ -83,6 +84,9 @@ class GVIPlanner:
             for any s ∈ (0, 1]).
         chunk_nodes: quadrature nodes per robot/SDF call (memory bound).
         progress: show a tqdm bar.
+        num_threads: torch threads during the solve (None: one thread for small CPU problems, see
+            :mod:`torch_gvimp.threads`; 0: leave torch's setting).
+        callback: called as callback(it, mean, precision, evaluation) after every iteration.
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -107,6 +111,7 @@ class GVIPlanner:
     differentiable: bool = False
     chunk_nodes: int = DEFAULT_CHUNK_NODES
     progress: bool = False
+    num_threads: int | None = None
     callback: object = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -161,9 +166,16 @@ class GVIPlanner:
             init_precision: initial Λ (default init_precision·I).
             generator: torch.Generator for the seed perturbations.
         """
-        t0 = time.perf_counter()
         if not isinstance(seeds, int) or seeds < 1:
             raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
+        B = problem.batch_size * seeds if init_mean is None else (1 if torch.as_tensor(init_mean).ndim == 2 else len(init_mean))
+        rule = self.rule_for(problem)
+        work = B * problem.n_states * problem.taps.num_taps * rule.num_nodes(problem.dof) * getattr(problem.robot, "num_spheres", 1)
+        with thread_budget(self.num_threads, work, problem.device):
+            return self._solve(problem, seeds, init_mean, init_precision, generator)
+
+    def _solve(self, problem, seeds, init_mean, init_precision, generator) -> PlanResult:
+        t0 = time.perf_counter()
         dtype, device = problem.dtype, problem.device
         if init_mean is None:
             mean = initial_means(problem, seeds, self.seed_std, generator)
