@@ -3,9 +3,10 @@
 The public surface is exactly what this module re-exports by name.
 """
 from . import robots, scenes
-from . import factors, gvi
+from . import explore, factors, gvi
 from .gpmp2 import GPMP2
 from .gvi import GVIPlanner, PlanResult, objective
+from .io import load_result, save_result
 from .linalg import BlockTridiag
 from .problem import Problem
 from .quadrature import GaussHermite, QuadratureRule, SparseGrid, SphericalCubature
@@ -16,5 +17,5 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BlockTridiag", "GaussHermite", "GPMP2", "GVIPlanner", "PlanResult", "PointRobot", "Problem", "QuadratureRule",
-    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "factors", "gvi", "objective", "robots", "scenes", "__version__",
+    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "explore", "factors", "gvi", "load_result", "objective", "save_result", "robots", "scenes", "__version__",
 ]

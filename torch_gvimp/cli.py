@@ -1,0 +1,464 @@
+"""The ``torch-gvimp`` command line (also ``python -m torch_gvimp``).
+
+Subcommands::
+
+    torch-gvimp plan [PROBLEM.yaml] [--robot R] [--scene S] [--start ...] [--goal ...] [settings]
+                     [--seeds K] [--device cpu|cuda] [--dtype float32|float64]
+                     [--out result.npz] [--plot plan.png] [--quiet]
+    torch-gvimp show RESULT.npz [--plot out.png]
+    torch-gvimp robots
+    torch-gvimp scenes
+    torch-gvimp spheres ARM.urdf --out spheres.yaml
+
+Bad input ends with exit status 2 and one line ``torch-gvimp: error: <what is wrong>; <fix>`` on
+stderr (``--debug`` shows the traceback instead). The problem-file format is in
+``docs/problem-format.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import textwrap
+import time
+import warnings
+
+__all__ = ["main", "build_parser"]
+
+PROG = "torch-gvimp"
+
+# flag → (setting key, help); values stay text here and are checked by problem_file, so a bad
+# flag and a bad file entry get the same one-line message
+SETTING_FLAGS = [
+    ("--robot", "robot", "shipped robot name (see `torch-gvimp robots`) or path/to/arm.urdf"),
+    ("--spheres", "robot.spheres", "sphere file (YAML link: [[x, y, z, r], ...]) for a URDF robot"),
+    ("--radius", "robot.radius", "sphere radius of a point robot"),
+    ("--workspace-dim", "robot.workspace_dim", "2 for a planar URDF arm (z dropped), else 3"),
+    ("--scene", "scene", "shipped scene name (see `torch-gvimp scenes`), scene.yaml, sdf.npz or a mesh (.stl, ...)"),
+    ("--pair", "pair", "reference start/goal pair of a shipped scene (default 0)"),
+    ("--n-states", "problem.n_states", "support states N (>= 3)"),
+    ("--total-time", "problem.total_time", "trajectory duration in seconds"),
+    ("--qc", "problem.qc", "GP prior noise scale (Qc = qc·I)"),
+    ("--sigma-obs", "problem.sigma_obs", "obstacle factor variance σ_obs"),
+    ("--epsilon", "problem.epsilon", "hinge safety distance ε"),
+    ("--boundary-cov", "problem.boundary_cov", "start/goal covariance scale"),
+    ("--interpolation", "problem.interpolation", "GP-interpolated collision states per segment"),
+    ("--planner", "planner.type", "gvi (GVI-MP, default) or gpmp2 (MAP baseline)"),
+    ("--iterations", "planner.iterations", "iterations"),
+    ("--temperature", "planner.temperature", "GVI: temperature of the first phase"),
+    ("--high-temperature", "planner.high_temperature", "GVI: temperature of the re-planning phase"),
+    ("--low-temp-iterations", "planner.low_temp_iterations", "GVI: iterations at the low temperature"),
+    ("--step-size", "planner.step_size", "GVI: step size γ in (0, 1]"),
+    ("--backtracks", "planner.backtracks", "GVI: step sizes tried per iteration"),
+    ("--init-precision", "planner.init_precision", "GVI: initial precision Λ₀ = value·I"),
+    ("--quadrature", "planner.quadrature", "GVI: gh<degree> (e.g. gh6), sparse<level> (e.g. sparse2) or sphere3"),
+    ("--hessian", "planner.hessian", "GVI: psd (default) or stein"),
+    ("--damping", "planner.damping", "GPMP2: initial Levenberg–Marquardt damping"),
+    ("--seeds", "seeds", "K differently initialised plans solved in one batch, ranked and grouped"),
+    ("--seed", "seed", "random seed of the initial means (default 0)"),
+    ("--threshold", "threshold", "trajectory distance under which two plans are the same solution"),
+    ("--device", "device", "cpu (default) or cuda"),
+    ("--dtype", "dtype", "float64 (default) or float32"),
+]
+
+
+def _add_debug(p, default=argparse.SUPPRESS):
+    p.add_argument("--debug", action="store_true", default=default, help="show the traceback of an error")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="Gaussian variational inference motion planning (GVI-MP) with a GPMP2 baseline.",
+        epilog="Problem files: docs/problem-format.md. Example: torch-gvimp plan --scene narrow_gap --seeds 8 "
+               "--plot plan.png")
+    _add_debug(parser, default=False)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("plan", help="plan from a problem file and/or flags",
+                       description="Plan from a YAML problem file and/or flags (flags override the file). "
+                                   "Without a file, --scene plus (for non-shipped scenes) --robot, --start and "
+                                   "--goal are needed; a shipped scene brings its robot, reference start/goal "
+                                   "and suggested settings.")
+    p.add_argument("problem", nargs="?", help="YAML problem file (see docs/problem-format.md)")
+    for flag, key, text in SETTING_FLAGS:
+        p.add_argument(flag, dest="set:" + key, metavar=flag.lstrip("-").replace("-", "_").upper(), help=text)
+    p.add_argument("--start", nargs="+", metavar="Q", help="start configuration: numbers separated by spaces or commas")
+    p.add_argument("--goal", nargs="+", metavar="Q", help="goal configuration: numbers separated by spaces or commas")
+    p.add_argument("--out", metavar="RESULT.npz", help="write the result here (and a .json summary next to it)")
+    p.add_argument("--json", metavar="SUMMARY.json", help="write the JSON summary here instead of next to --out")
+    p.add_argument("--plot", metavar="PLAN.png", help="draw the plans and the cost history here")
+    p.add_argument("--samples", type=int, default=5, help="trajectories sampled from q per drawn solution (default 5)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, notes or solution table (warnings and errors still show)")
+    _add_debug(p)
+    p.set_defaults(func=cmd_plan)
+
+    s = sub.add_parser("show", help="summarise and re-plot a saved result",
+                       description="Summarise a result written by `plan --out` and optionally draw it again.")
+    s.add_argument("result", help="result .npz file")
+    s.add_argument("--plot", metavar="OUT.png", help="draw the plans and the cost history here")
+    s.add_argument("--samples", type=int, default=5, help="trajectories sampled per drawn solution (default 5)")
+    _add_debug(s)
+    s.set_defaults(func=cmd_show)
+
+    r = sub.add_parser("robots", help="list the shipped robots", description="List the shipped robots.")
+    _add_debug(r)
+    r.set_defaults(func=cmd_robots)
+    c = sub.add_parser("scenes", help="list the shipped scenes", description="List the shipped scenes.")
+    _add_debug(c)
+    c.set_defaults(func=cmd_scenes)
+
+    f = sub.add_parser("spheres", help="fit collision spheres to a URDF and save them",
+                       description="Fit covering collision spheres to the collision geometry of a URDF and write "
+                                   "them as a sphere file (YAML link: [[x, y, z, r], ...]) for robot: {urdf, spheres}.")
+    f.add_argument("urdf", help="the URDF file")
+    f.add_argument("--out", metavar="SPHERES.yaml", help="output sphere file (default: <urdf name>.spheres.yaml here)")
+    f.add_argument("--tolerance", default="0.005", help="surface points may lie this far (m) outside the spheres")
+    f.add_argument("--max-spheres", default="12", help="at most this many spheres per link")
+    f.add_argument("--mesh-dir", help="folder for package:// and relative mesh paths")
+    _add_debug(f)
+    f.set_defaults(func=cmd_spheres)
+    return parser
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------------------------
+
+def _say(text="", file=None):
+    print(text, file=file or sys.stdout, flush=True)
+
+
+def _warn_lines(caught):
+    seen = set()
+    for w in caught:
+        msg = " ".join(str(w.message).split())
+        if msg not in seen:
+            seen.add(msg)
+            _say(f"{PROG}: warning: {msg}", sys.stderr)
+
+
+def _tokens(values):
+    out = []
+    for v in values:
+        out += [t for t in v.replace("[", " ").replace("]", " ").replace(",", " ").split() if t]
+    return out
+
+
+def _overrides(args):
+    over, labels = {}, {}
+    for flag, key, _ in SETTING_FLAGS:
+        v = getattr(args, "set:" + key)
+        if v is not None:
+            over[key], labels[key] = v, flag
+    for name in ("start", "goal"):
+        v = getattr(args, name)
+        if v is not None:
+            over[name], labels[name] = _tokens(v), f"--{name}"
+    return over, labels
+
+
+class _Progress:
+    """tqdm bar over iterations: best total objective and the temperature phase."""
+
+    def __init__(self, planner, batch, enabled):
+        self.bar = None
+        self.planner = planner
+        if enabled:
+            from tqdm.auto import tqdm
+            self.bar = tqdm(total=planner.iterations, desc=f"GVI-MP ({batch} plan{'s' * (batch > 1)})", unit="it",
+                            file=sys.stderr, leave=False, dynamic_ncols=True)
+
+    def __call__(self, it, mean, prec, ev):
+        if self.bar is None:
+            return
+        T = self.planner.temperature_at(it)
+        phase = "low" if self.planner.high_temperature is not None and it < self.planner.low_temp_iterations else (
+            "high" if self.planner.high_temperature is not None else "fixed")
+        total = ev.costs["total"]
+        best = float(total[total.isfinite()].min()) if bool(total.isfinite().any()) else float("nan")
+        self.bar.set_postfix_str(f"phase {phase} T={T:g}, best total {best:.5g}")
+        self.bar.update(1)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _fmt_costs(costs):
+    keys = [k for k in ("prior", "collision", "entropy") if k in costs] + \
+           [k for k in costs if k not in ("prior", "collision", "entropy", "total")]
+    return ", ".join(f"{k} {costs[k]:.4g}" for k in keys) + f"; total {costs['total']:.4g}"
+
+
+def _yes(b):
+    return "yes" if b else "no"
+
+
+def _describe_spec(spec):
+    if spec is None:
+        return "a problem", "a robot"
+    sc, rb = spec.get("scene", {}), spec.get("robot", {})
+    scene = sc.get("name") or (os.path.basename(sc["sdf"]) if "sdf" in sc else None) or \
+        (os.path.basename(sc["source"]) if sc.get("source") else "an inline scene")
+    robot = rb.get("name") or (os.path.basename(rb["urdf"]) if "urdf" in rb else "a robot")
+    return scene, robot
+
+
+def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
+    """One paragraph: what was planned, the best plan's outcome and costs, where files went."""
+    scene, robot = _describe_spec(spec)
+    B, N, _ = result.mean.shape
+    ptype = (spec or {}).get("planner", {}).get("type", result.settings.get("planner", "gvi"))
+    name = "GPMP2" if ptype == "gpmp2" else "GVI-MP"
+    dev = device or (spec or {}).get("device", "cpu")
+    dtype = str(result.mean.dtype).replace("torch.", "")
+    best = solutions[0] if solutions else None
+    parts = [f"{name} planned {scene} for robot {robot}: {B} plan{'s' * (B > 1)} of {N} support states, "
+             f"{result.iterations} iteration{'s' * (result.iterations != 1)} in {result.wall_time:.2f} s on {dev} ({dtype})."]
+    if best is not None:
+        b = _as_dict(best)
+        text = f"Best plan {b['index']}: collision free {_yes(b['collision_free'])} (strict sphere check, clearance {b['clearance']:.3g})"
+        if b.get("centre_clear") is not None:
+            drop = b.get("collision_drop")
+            ok = bool(b.get("centre_clear")) and drop is not None and drop >= 0.9
+            text += (f"; 2-D point-robot criterion (SPEC §4): centre path clear {_yes(b['centre_clear'])}, obstacle "
+                     f"cost at the mean {100 * drop:.0f} % below the straight line, success {_yes(ok or b['collision_free'])}")
+        temp = f" at T = {result.temperature:g}" if ptype != "gpmp2" else " (MAP cost; entropy reported apart)"
+        parts.append(text + f". Costs{temp}: {_fmt_costs(b['costs'])}.")
+        if B > 1:
+            parts.append(f"{len(solutions)} distinct solution{'s' * (len(solutions) > 1)} "
+                         f"(plans closer than {threshold:.3g} grouped), ranked by total objective.")
+    written = [f for f in files if f]
+    if written:
+        parts.append("Wrote " + ", ".join(written) + ".")
+    elif hint:
+        parts.append("No files written (use --out result.npz and --plot plan.png).")
+    return textwrap.fill(" ".join(parts), width=100)
+
+
+def _as_dict(s):
+    return s.to_dict() if hasattr(s, "to_dict") else dict(s)
+
+
+def _table(solutions):
+    lines = []
+    for s in map(_as_dict, solutions):
+        extra = ""
+        if s.get("centre_clear") is not None:
+            extra = f", centre path clear {_yes(s['centre_clear'])}"
+        kind = f", init {s['kind']}" if s.get("kind") else ""
+        lines.append(f"  #{s['rank']} plan {s['index']} ({len(s['members'])} plan{'s' * (len(s['members']) > 1)}{kind}): "
+                     f"{_fmt_costs(s['costs'])}; collision free {_yes(s['collision_free'])}{extra}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# commands
+# ---------------------------------------------------------------------------------------------
+
+def cmd_plan(args) -> int:
+    from . import explore, problem_file
+    from .io import save_result, summary_path, write_summary
+    if args.problem is None:          # `plan --goal 1 2 problem.yaml`: --goal took the file name too
+        for name in ("goal", "start"):
+            vals = getattr(args, name)
+            if vals and vals[-1].lower().endswith((".yaml", ".yml")):
+                args.problem = vals.pop()
+                break
+    over, labels = _overrides(args)
+    if args.problem is None and "scene" not in over:
+        raise ValueError("nothing to plan: give a problem file (torch-gvimp plan problem.yaml) or at least --scene "
+                         "(see `torch-gvimp scenes` and docs/problem-format.md)")
+    if args.samples < 0:
+        raise ValueError(f"--samples must be >= 0, got {args.samples}")
+    for flag, path in (("--out", args.out), ("--json", args.json), ("--plot", args.plot)):
+        if path is not None:
+            folder = os.path.dirname(os.path.abspath(path))
+            if not os.path.isdir(folder):
+                raise FileNotFoundError(f"{flag}: the folder {folder} does not exist; create it or pick another path")
+    if args.plot is not None:
+        ext = os.path.splitext(args.plot)[1].lower()
+        if ext not in (".png", ".pdf", ".svg", ".jpg", ".jpeg"):
+            raise ValueError(f"--plot: cannot tell the picture format from {args.plot!r}; end the name with .png, .pdf or .svg")
+    if not args.quiet:
+        problem_file.on_note = lambda text: _say(f"{PROG}: {text}", sys.stderr)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            setup = problem_file.load(args.problem, over, labels)
+    finally:
+        problem_file.on_note = None
+    _warn_lines(caught)
+    K = setup.seeds
+    bar = _Progress(setup.planner, K, enabled=not args.quiet and setup.planner_type == "gvi")
+    if setup.planner_type == "gpmp2" and not args.quiet:
+        _say(f"GPMP2: solving {K} plan{'s' * (K > 1)} ...", sys.stderr)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = setup.solve(callback=bar)
+        finally:
+            bar.close()
+    _warn_lines(caught)
+    kinds = explore.init_kinds(K)
+    threshold = setup.threshold if setup.threshold is not None else explore.default_threshold(setup.problem)
+    solutions = explore.rank(result, threshold, kinds)
+    files = []
+    if args.out:
+        json_path = args.json or summary_path(args.out)
+        save_result(result, args.out, solutions=solutions, summary=json_path)
+        files += [args.out, json_path]
+    elif args.json:
+        write_summary(result, args.json, solutions=solutions, spec=setup.spec)
+        files.append(args.json)
+    if args.plot:
+        from .figures import save_plan_figure
+        save_plan_figure(result, args.plot, scene=setup.scene, solutions=solutions, samples=args.samples,
+                         seed=setup.seed)
+        files.append(args.plot)
+    _say(_summary(result, solutions, setup.spec, files, threshold))
+    if K > 1 and not args.quiet:
+        _say(_table(solutions))
+    return 0
+
+
+def cmd_show(args) -> int:
+    from . import explore
+    from .io import load_result
+    if args.samples < 0:
+        raise ValueError(f"--samples must be >= 0, got {args.samples}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = load_result(args.result)
+    _warn_lines(caught)
+    spec = result.settings.get("spec") or result.meta.get("spec")
+    threshold = None
+    solutions = result.solutions
+    if result.problem is not None:
+        threshold = (spec or {}).get("threshold") or explore.default_threshold(result.problem)
+        kinds = [s for s in explore.init_kinds(result.mean.shape[0])] if spec and spec.get("seeds") == result.mean.shape[0] else None
+        solutions = explore.rank(result, threshold, kinds)
+    elif args.plot:
+        raise ValueError(f"{args.result}: cannot draw it: its problem could not be rebuilt (see the warning above); "
+                         "restore the robot/scene files it names and try again")
+    files = []
+    if args.plot:
+        ext = os.path.splitext(args.plot)[1].lower()
+        if ext not in (".png", ".pdf", ".svg", ".jpg", ".jpeg"):
+            raise ValueError(f"--plot: cannot tell the picture format from {args.plot!r}; end the name with .png, .pdf or .svg")
+        from .figures import save_plan_figure
+        save_plan_figure(result, args.plot, scene=result.scene, solutions=solutions, samples=args.samples)
+        files.append(args.plot)
+    version = result.meta.get("torch_gvimp_version", "?")
+    _say(f"{args.result}: torch_gvimp {version} result.")
+    if solutions:
+        _say(_summary(result, solutions, spec, files, threshold or 0.0, hint=False))
+        if result.mean.shape[0] > 1:
+            _say(_table(solutions))
+    else:
+        _say(f"{result.mean.shape[0]} plan(s), costs: " + ", ".join(
+            f"{k} {[round(float(x), 4) for x in v]}" for k, v in result.costs.items()))
+        if files:
+            _say("Wrote " + ", ".join(files) + ".")
+    return 0
+
+
+def cmd_robots(args) -> int:
+    from .robots import available
+    items = available()
+    width = max(map(len, items)) + 2
+    for name, desc in items.items():
+        _say(f"{name:<{width}}{desc}")
+    return 0
+
+
+def cmd_scenes(args) -> int:
+    from .scenes import available
+    from .scenes.registry import _SPECS
+    items = available()
+    width = max(map(len, items)) + 2
+    for name, desc in items.items():
+        robot = _SPECS.get(name, {}).get("robot")
+        tag = f"[{robot}] " if robot else ""
+        _say(f"{name:<{width}}{tag}{desc}")
+    return 0
+
+
+def cmd_spheres(args) -> int:
+    from .io import atomic_path
+    from .problem_file import _integer, _positive, build_robot, robot_spec
+    tol = _positive(args.tolerance, "--tolerance", "; surface points may lie this far (m) outside, e.g. 0.005")
+    kmax = _integer(args.max_spheres, "--max-spheres", 1, "; spheres per link, e.g. 12")
+    if not args.urdf.lower().endswith((".urdf", ".xml")) and not os.path.isfile(args.urdf):
+        raise FileNotFoundError(f"URDF file not found: {args.urdf}; give the path of the arm's .urdf file")
+    spec = robot_spec(os.path.abspath(args.urdf), os.getcwd(), args.urdf)
+    spec = {"urdf": spec["urdf"], "fit_tolerance": tol, "max_spheres_per_link": kmax}
+    if args.mesh_dir:
+        spec["mesh_dir"] = os.path.abspath(args.mesh_dir)
+    out = args.out or (os.path.splitext(os.path.basename(args.urdf))[0] + ".spheres.yaml")
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(f"--out: the folder {folder} does not exist; create it or pick another path")
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = build_robot(spec, args.urdf)
+    _warn_lines(caught)
+    dt = time.perf_counter() - t0
+
+    with atomic_path(out) as tmp:
+        robot.save_spheres(tmp)
+    counts = {k: len(v) for k, v in robot.spheres.items()}
+    _say(f"Fitted {sum(counts.values())} spheres on {len(counts)} link(s) of {os.path.basename(args.urdf)} "
+         f"(tolerance {tol:g} m, at most {kmax} per link) in {dt:.1f} s: "
+         + ", ".join(f"{k} {v}" for k, v in counts.items()) + f". Wrote {out}; use it as "
+         f"robot: {{urdf: {args.urdf}, spheres: {out}}}.")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+
+def _one_line(err) -> str:
+    text = " ".join(str(err).split())
+    if isinstance(err, FileNotFoundError) and err.filename and str(err.filename) not in text:
+        text = f"{text}: {err.filename}"
+    if not text:
+        text = type(err).__name__
+    return text
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return 2
+    debug = bool(getattr(args, "debug", False))
+    import yaml
+    try:
+        return args.func(args)
+    except BrokenPipeError:          # output piped into e.g. `head`, which has quit
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        _say(f"{PROG}: interrupted; no result was written (files are written atomically, at the end)", sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, yaml.YAMLError, OSError) as err:
+        if debug:
+            raise
+        _say(f"{PROG}: error: {_one_line(err)}", sys.stderr)
+        return 2
+    except Exception as err:  # a bug: say so, point at --debug
+        if debug:
+            raise
+        _say(f"{PROG}: internal error: {type(err).__name__}: {_one_line(err)} (run again with --debug for the "
+             "traceback and please report it)", sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
