@@ -12,7 +12,7 @@ Shapes: B batch, N support states, D = 2n, J taps per segment.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
@@ -62,6 +62,7 @@ class GPMP2:
         tol: stop an element when its relative cost decrease falls below tol.
         min_damping, max_damping: bounds on λ (an element whose λ exceeds the maximum stops).
         num_threads: torch threads during the solve (None: one thread for small CPU problems).
+        progress: show a tqdm bar; callback: called as callback(it, x, costs) after each iteration.
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -80,6 +81,8 @@ class GPMP2:
     max_damping: float = 1e8
     tol: float = 1e-8
     num_threads: int | None = None
+    progress: bool = False
+    callback: object = field(default=None, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.iterations, int) or self.iterations < 0:
@@ -141,6 +144,10 @@ class GPMP2:
         hist["damping"] = [lam.clone()]
         done = torch.zeros(B, dtype=torch.bool, device=x.device)
         it_done = 0
+        bar = None
+        if self.progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=self.iterations, desc="GPMP2", leave=False)
         for it in range(self.iterations):
             g, H = self.gauss_newton(problem, x)
             dH = torch.diagonal(H.diag, dim1=-2, dim2=-1)
@@ -160,8 +167,15 @@ class GPMP2:
                 hist[k].append(v.detach())
             hist["damping"].append(lam.clone())
             it_done = it + 1
+            if bar is not None:
+                bar.set_postfix(total=f"{float(cost['total'].min()):.4g}")
+                bar.update(1)
+            if self.callback is not None:
+                self.callback(it, x, cost)
             if bool(done.all()):
                 break
+        if bar is not None:
+            bar.close()
         _, H = self.gauss_newton(problem, x)
         chol = H.factor()
         cov_diag, cov_lower = chol.selected_inverse()
