@@ -10,10 +10,17 @@ from .io import load_result, save_result
 from .linalg import BlockTridiag
 from .problem import Problem
 from .quadrature import GaussHermite, QuadratureRule, SparseGrid, SphericalCubature
-from .robots import PointRobot, URDFRobot
+from .robots import PointRobot
 from .sdf import SDFGrid
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    if name == "URDFRobot":                  # imported on first use (see torch_gvimp.robots)
+        from .robots.urdf import URDFRobot
+        return URDFRobot
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "BlockTridiag", "GaussHermite", "GPMP2", "GVIPlanner", "PlanResult", "PointRobot", "Problem", "QuadratureRule",

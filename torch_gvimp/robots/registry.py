@@ -12,7 +12,6 @@ from typing import Callable
 
 from .base import Robot
 from .point import PointRobot
-from .urdf import URDFRobot
 
 ENV_VAR = "TORCH_GVIMP_ROBOTS"
 
@@ -30,6 +29,8 @@ def _urdf(folder: str, urdf: str, **defaults) -> Callable[..., Robot]:
         base = robots_dir() / folder
         args = dict(spheres=base / "spheres.yaml", **defaults)
         args.update(kw)
+        from .urdf import URDFRobot   # lazy: pytorch-kinematics and trimesh take seconds to import
+
         return URDFRobot(base / urdf, **args)
 
     return make
