@@ -270,12 +270,12 @@ def test_gradient_wrt_values_is_the_interpolation_weights():
     torch.testing.assert_close(values.grad, expect)
     # learning: a few gradient steps move the field towards a target value at a point
     target = 0.8
-    opt = torch.optim.SGD([values], lr=1.0)
     for _ in range(50):
-        opt.zero_grad()
+        values.grad = None
         loss = (grid(torch.tensor([0.25, 1.5], dtype=F64)) - target) ** 2
         loss.backward()
-        opt.step()
+        with torch.no_grad():
+            values -= 1.0 * values.grad
     assert abs(grid(torch.tensor([0.25, 1.5], dtype=F64)).item() - target) < 1e-6
 
 
@@ -394,7 +394,9 @@ def test_from_mesh_box_with_transform(gen):
     origin, shape = (-0.8, -0.7, -0.6), (33, 30, 27)
     centre, extents = (0.13, -0.08, 0.04), (0.5, 0.3, 0.42)
     box = trimesh.creation.box(extents=extents, transform=trimesh.transformations.translation_matrix(centre))
+    threads = torch.get_num_threads()
     grid = SDFGrid.from_mesh(box, origin, shape, h)
+    assert torch.get_num_threads() == threads  # the builder's single-thread section is undone
     nodes = node_points(grid)
     exact_nodes = box_signed_distance(nodes, [centre], [extents])
     assert ((grid.values < 0) == (exact_nodes < 0)).float().mean() > 0.999  # the sign is right

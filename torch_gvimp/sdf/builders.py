@@ -14,12 +14,12 @@ them (this module never imports the grid, so the layering stays one way).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 
 import numpy as np
 import torch
-from scipy import ndimage
 
 __all__ = [
     "box_signed_distance",
@@ -43,8 +43,10 @@ def _primitive_args(points, centers, extra, extra_name, extra_trailing):
         points = points.to(torch.float64)
     like = dict(dtype=points.dtype, device=points.device)
     # python / numpy numbers go straight to the points' dtype (no float32 detour)
-    centers = centers.to(**like) if isinstance(centers, torch.Tensor) else torch.as_tensor(np.asarray(centers, np.float64), **like)
-    extra = extra.to(**like) if isinstance(extra, torch.Tensor) else torch.as_tensor(np.asarray(extra, np.float64), **like)
+    def convert(x):
+        return x.to(**like) if isinstance(x, torch.Tensor) else torch.as_tensor(np.asarray(x, np.float64), **like)
+
+    centers, extra = convert(centers), convert(extra)
     if centers.dim() == 1:
         centers = centers.unsqueeze(0)
     if extra_trailing and extra.dim() == 1:
@@ -141,11 +143,12 @@ def _node_axes(origin, shape, cell_size):
 def box_grid_values(centers, sizes, origin, shape, cell_size, chunk_nodes=1 << 21):
     """Exact union-of-boxes signed distance at every node: float64 tensor ``shape``.
 
-    The box distance is separable per axis (``q_a`` depends on the node's coordinate ``a`` only),
-    so per box the per-axis terms are computed once and combined by broadcasting over slabs of
-    the first axis of at most ``chunk_nodes`` nodes; no (nodes, K, d) intermediate is formed.
-    The arithmetic is the same as :func:`box_signed_distance` at the node coordinates
-    ``origin + cell_size·index``.
+    Same values as :func:`box_signed_distance` at the nodes ``origin + cell_size·index`` (up to
+    rounding), computed as: outside every box ``sqrt(min_k ‖max(q_k, 0)‖²)``, and at a node inside
+    some boxes ``min_k max_a q_{k,a}`` over those boxes. ``q_{k,a}`` depends on coordinate ``a``
+    only, so per box the per-axis terms are 1-D and combine by broadcasting over slabs of at most
+    ``chunk_nodes`` nodes (no (nodes, K, d) intermediate), and the inside term is only evaluated
+    on each box's own nodes.
     """
     d = len(shape)
     centers = torch.as_tensor(centers, dtype=torch.float64)
@@ -166,29 +169,55 @@ def box_grid_values(centers, sizes, origin, shape, cell_size, chunk_nodes=1 << 2
             f"got centers {centers.tolist()}, sizes {sizes.tolist()}. Fix: sizes are full edge lengths > 0."
         )
     axes = _node_axes(origin, shape, cell_size)
+    K = len(centers)
+    # per box and axis: q (n_a,)
+    qs = [[(axes[a] - centers[k, a]).abs() - 0.5 * sizes[k, a] for a in range(d)] for k in range(K)]
+    # the node index range [lo, hi) of each box along each axis (where q ≤ 0; |x − c| is V-shaped)
+    ranges = []
+    for k in range(K):
+        ranges.append([])
+        for a in range(d):
+            idx = torch.nonzero(qs[k][a] <= 0).squeeze(-1)
+            ranges[k].append((int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, 0))
+
+    def view(x, a):
+        v = [1] * d
+        v[a] = -1
+        return x.reshape(v)
+
     out = torch.empty(tuple(shape), dtype=torch.float64)
-    per_slab = max(1, math.prod(shape[1:]))
-    step = max(1, chunk_nodes // per_slab)
-    # per box and axis: q (n_a,), its positive part squared
-    qs = [[(axes[a] - centers[k, a]).abs() - 0.5 * sizes[k, a] for a in range(d)] for k in range(len(centers))]
+    step = max(1, chunk_nodes // max(1, math.prod(shape[1:])))
+    buf = None
     for i0 in range(0, shape[0], step):
         i1 = min(shape[0], i0 + step)
-        best = None
-        for k in range(len(centers)):
-            terms = []
-            for a in range(d):
-                q = qs[k][a][i0:i1] if a == 0 else qs[k][a]
-                view = [1] * d
-                view[a] = q.shape[0]
-                terms.append(q.reshape(view))
-            sq = terms[0].clamp(min=0.0) ** 2
-            mx = terms[0]
-            for t in terms[1:]:
-                sq = sq + t.clamp(min=0.0) ** 2
-                mx = torch.maximum(mx, t)
-            val = sq.sqrt() + mx.clamp(max=0.0)
-            best = val if best is None else torch.minimum(best, val)
-        out[i0:i1] = best
+        # outside part: min over boxes of ‖max(q, 0)‖², summed on the small axes first
+        best = out[i0:i1]
+        for k in range(K):
+            pos2 = [q.clamp(min=0.0).square() for q in qs[k]]
+            part = view(pos2[0][i0:i1], 0) + view(pos2[1], 1)
+            if d == 3:
+                if buf is None or buf.shape != best.shape:
+                    buf = torch.empty_like(best)
+                part = torch.add(part, view(pos2[2], 2), out=buf)
+            if k == 0:
+                best.copy_(part.expand_as(best))
+            else:
+                torch.minimum(best, part, out=best)
+        best.sqrt_()
+        # inside part: min(max_a q_a) over the boxes a node is in; only each box's own nodes
+        for k in range(K):
+            sl = []
+            for a, (lo_a, hi_a) in enumerate(ranges[k]):
+                if a == 0:
+                    lo_a, hi_a = max(lo_a, i0) - i0, min(hi_a, i1) - i0
+                sl.append(slice(lo_a, max(lo_a, hi_a)))
+            sub = best[tuple(sl)]
+            if sub.numel() == 0:
+                continue
+            depth = view(qs[k][0][i0:i1][sl[0]], 0)
+            for a in range(1, d):
+                depth = torch.maximum(depth, view(qs[k][a][sl[a]], a))
+            torch.minimum(sub, depth, out=sub)
     return out
 
 
@@ -219,6 +248,8 @@ def occupancy_grid_values(occupancy, cell_size):
             f"occupancy of shape {occ.shape} has {what}, so its distance field is infinite. "
             "Fix: build an obstacle-free field directly, e.g. SDFGrid(torch.full(shape, 10.0), origin, cell_size)."
         )
+    from scipy import ndimage  # imported on use: scipy.ndimage costs a quarter second to import
+
     outside = ndimage.distance_transform_edt(~occ)
     inside = ndimage.distance_transform_edt(occ)
     return (outside - inside) * float(cell_size)
@@ -457,13 +488,32 @@ def _as_meshes(meshes):
     meshes = list(meshes)
     if not meshes or not all(isinstance(m, trimesh.Trimesh) for m in meshes):
         raise ValueError(
-            f"from_mesh expects a trimesh.Trimesh or a non-empty list of them; got {[type(m).__name__ for m in meshes]}. "
+            "from_mesh expects a trimesh.Trimesh or a non-empty list of them; got "
+            f"{[type(m).__name__ for m in meshes]}. "
             "Fix: load scenes with trimesh.load(path, force='mesh') or pass scene.dump()."
         )
     return meshes
 
 
-def mesh_grid_values(meshes, origin, shape, cell_size, band=2.0, passes=32):
+@contextlib.contextmanager
+def _one_thread():
+    """Run torch single-threaded inside the block, restoring the thread count afterwards.
+
+    The mesh builder issues thousands of mid-sized torch ops; with several intra-op threads each
+    op ends in a barrier, and on a loaded machine (the 2-core development box shared with other
+    jobs) a descheduled thread stalls every barrier: the 300³ wam_desk build measured 88 s with
+    2 threads against 21 s with 1. Single-threaded it is predictable; the bulk of the work (the
+    distance transform) is single-threaded scipy anyway.
+    """
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def mesh_grid_values(meshes, origin, shape, cell_size, band=2.0, passes=8):
     """Signed distance of the union of triangle meshes at every node: float64 numpy ``shape``.
 
     Scheme (per mesh ``m``; the union is ``min_m sdf_m`` as for boxes):
@@ -473,20 +523,32 @@ def mesh_grid_values(meshes, origin, shape, cell_size, band=2.0, passes=32):
        bounding box grown by the band).
     2. Sign (watertight meshes only): parity of +z ray crossings, one ray per (x, y) column of
        nodes, over the mesh's bounding box.
-    3. Away from the band: nearest-triangle propagation. The band nodes are seeds; a Euclidean
-       distance transform (scipy ``distance_transform_edt`` with indices) gives every node its
-       nearest seed; up to ``passes`` wavefront sweeps then let nodes on the borders between
-       different faces' regions take over a 6-neighbour's seed when that one's closest point is
-       nearer. A node's value is its exact distance to the triangle of the seed it ends with:
-       a true distance to a piece of the surface, so it never undershoots, exact whenever that
-       triangle holds the node's closest point and otherwise off by a small fraction of a cell
-       (see tests/test_sdf.py and scripts/bench_sdf.py). Outside every mesh one propagation over
-       the whole grid uses the seeds of all meshes; inside mesh ``m`` one over its bounding box
-       uses the seeds of ``m`` only, so a node inside several meshes gets ``min_m (−depth_m)``.
+    3. Away from the band: nearest-triangle propagation. The band nodes within one cell of the
+       surface are seeds; a Euclidean distance transform (scipy ``distance_transform_edt`` with
+       indices) gives every node its nearest seed; up to ``passes`` wavefront sweeps then let
+       nodes on the borders between different planes' regions take over a 6-neighbour's seed
+       when that one's closest point is nearer. A node's value is its exact distance to the
+       triangle of the seed it ends with: a true distance to a piece of the surface, so it never
+       undershoots, and exact whenever that triangle holds the node's closest point. Outside
+       every mesh one propagation over the whole grid uses the seeds of all meshes; inside mesh
+       ``m`` one over its bounding box uses the seeds of ``m`` only, so a node inside several
+       meshes gets ``min_m (−depth_m)``.
+
+    Accuracy at the nodes, against the exact box distances of the 300³ ``wam_desk`` grid
+    (scripts/bench_sdf.py): at most 0.35 cell anywhere, 0.27 cell within 0.15 m of a surface,
+    0.001 cell on average, every node off the surface with the right sign. Where two surfaces are
+    at almost the same distance far away, the transform can pick the farther one; that is where
+    the remaining error lives. Runs with one torch thread (see ``_one_thread``).
 
     Non-watertight meshes get no inside (with a warning): their distance is unsigned. Geometry
     outside the grid only counts through band nodes, so keep meshes inside the grid.
     """
+    with _one_thread():
+        return _mesh_grid_values(meshes, origin, shape, cell_size, band, passes)
+
+
+def _mesh_grid_values(meshes, origin, shape, cell_size, band, passes):
+    """Body of :func:`mesh_grid_values`."""
     if len(shape) != 3:
         raise ValueError(f"from_mesh builds 3-D grids only; got shape {tuple(shape)}. Fix: pass shape (X, Y, Z).")
     if not band >= 1.0:
@@ -515,7 +577,7 @@ def mesh_grid_values(meshes, origin, shape, cell_size, band=2.0, passes=32):
                 f"mesh {i} (bounds {lo_m.tolist()} .. {hi_m.tolist()}) sticks out of the grid "
                 f"({o.tolist()} .. {grid_top.tolist()}); the part outside only counts within the narrow band. "
                 "Fix: enlarge the grid to contain the meshes.",
-                stacklevel=3,
+                stacklevel=4,
             )
         bands.append(_mesh_band(frames, mine, o, shape, h, width))
     all_nodes = torch.cat([b[0] for b in bands])
@@ -533,7 +595,7 @@ def mesh_grid_values(meshes, origin, shape, cell_size, band=2.0, passes=32):
             warnings.warn(
                 f"mesh {i} is not watertight, so it has no inside and its distance is unsigned. "
                 "Fix: repair it (trimesh.repair.fill_holes) or use its convex hull.",
-                stacklevel=3,
+                stacklevel=4,
             )
             continue
         lo_m, hi_m = (torch.from_numpy(x) for x in np.array(mesh.bounds, dtype=np.float64))
@@ -579,6 +641,8 @@ def _propagate(nodes, dist, cp, tri, frames, o, h, lo, sub_shape, passes):
     distance to its final seed's triangle, which also corrects the seeds' closest points near
     edges and corners.
     """
+    from scipy import ndimage
+
     X, Y, Z = sub_shape
     N = X * Y * Z
     strides = (Y * Z, Z, 1)
@@ -641,9 +705,14 @@ def _propagate(nodes, dist, cp, tri, frames, o, h, lo, sub_shape, passes):
         slot[cand] = best
         changed = best != own
         # next sweep: the neighbours of the nodes that just changed (a wavefront)
-        nxt = [cand[changed & ok] + step * strides[a] for (a, step), ok in zip(offsets, valid)]
-        cand = torch.unique(torch.cat(nxt))
-        cand = cand[~is_band[cand]]
+        nxt = torch.cat([cand[changed & ok] + step * strides[a] for (a, step), ok in zip(offsets, valid)])
+        if len(nxt) > N // 64:  # many: a mark array beats sorting
+            mark = torch.zeros(N, dtype=torch.bool)
+            mark[nxt] = True
+            cand = torch.nonzero(mark & ~is_band).squeeze(-1)
+        else:
+            cand = torch.unique(nxt)
+            cand = cand[~is_band[cand]]
     # exact distance of every node to its seed's triangle, in chunks
     out = torch.empty(N, dtype=torch.float64)
     tri = tri.contiguous()

@@ -20,10 +20,6 @@ __all__ = ["SDFGrid"]
 _CACHE_SIZE = 4
 
 
-def _shape_text(x):
-    return tuple(x.shape) if hasattr(x, "shape") else f"len {len(x)}"
-
-
 class SDFGrid:
     r"""Signed distance field on a regular grid with multilinear interpolation.
 
@@ -90,14 +86,17 @@ class SDFGrid:
         if origin_t.numel() != d or not torch.isfinite(origin_t).all():
             raise ValueError(
                 f"origin must hold {d} finite coordinates for values of shape {tuple(values.shape)}; got "
-                f"origin {origin_t.tolist()} ({origin_t.numel()} entries). Fix: origin is the position of node (0, .., 0)."
+                f"origin {origin_t.tolist()} ({origin_t.numel()} entries). "
+                "Fix: origin is the position of node (0, .., 0)."
             )
         try:
             h = float(cell_size)
         except (TypeError, ValueError):
             raise ValueError(f"cell_size must be a positive number; got {cell_size!r}.") from None
         if not (h > 0 and math.isfinite(h)):
-            raise ValueError(f"cell_size must be a finite number > 0; got {cell_size!r}. Fix: give the node spacing in metres.")
+            raise ValueError(
+                f"cell_size must be a finite number > 0; got {cell_size!r}. Fix: give the node spacing in metres."
+            )
         self._values = values
         self._origin = origin_t
         self._cell_size = h
@@ -105,6 +104,7 @@ class SDFGrid:
         # static index tables: corner bits b in C order (b_0 slowest) and the corners' linear offsets
         self._bits = list(itertools.product((0, 1), repeat=d))
         self._strides = [math.prod(values.shape[a + 1 :]) for a in range(d)]
+        self._offsets = [sum(b * s for b, s in zip(bits, self._strides)) for bits in self._bits]
 
     # ------------------------------------------------------------------ properties
 
@@ -131,7 +131,8 @@ class SDFGrid:
     @property
     def bounds(self):
         """(lo, hi): (d,) float64 coordinates of the first and last node; lookups clamp to this box."""
-        hi = self._origin + self._cell_size * (torch.tensor(self.shape, dtype=torch.float64, device=self._origin.device) - 1)
+        last = torch.tensor(self.shape, dtype=torch.float64, device=self._origin.device) - 1
+        hi = self._origin + self._cell_size * last
         return self._origin, hi
 
     @property
@@ -168,7 +169,7 @@ class SDFGrid:
             torch.tensor([s - 1 for s in self.shape], **like),  # clamp bound of the continuous index
             torch.tensor([s - 2 for s in self.shape], **like),  # largest lower-corner index
             torch.tensor(self._strides, dtype=torch.int64, device=device),
-            torch.tensor([sum(b * s for b, s in zip(bits, self._strides)) for bits in self._bits], dtype=torch.int64, device=device),
+            torch.tensor(self._offsets, dtype=torch.int64, device=device),
         )
         if not vals.requires_grad:
             if len(self._cache) >= _CACHE_SIZE:
@@ -195,7 +196,8 @@ class SDFGrid:
         lo = torch.floor(torch.nan_to_num(u, nan=0.0)).clamp(max=max_lo)
         t = u - lo
         base = (lo.to(torch.int64) * strides).sum(-1)
-        corner = flat[base.unsqueeze(-1) + offsets]  # (M, 2^d): the single gather
+        index = base.unsqueeze(-1) + offsets  # (M, 2^d) linear indices of the cell's corners
+        corner = flat.index_select(0, index.view(-1)).view(index.shape)  # the single gather
         return points.shape[:-1], u_raw, upper, t, corner
 
     @staticmethod
@@ -275,7 +277,9 @@ class SDFGrid:
         """Read a grid written by :meth:`save` (values keep their saved dtype; CPU)."""
         path = os.fspath(path)
         if not os.path.exists(path):
-            raise FileNotFoundError(f"no SDF file at {path!r}. Fix: check the path, or build the grid and call .save(path).")
+            raise FileNotFoundError(
+                f"no SDF file at {path!r}. Fix: check the path, or build the grid and call .save(path)."
+            )
         try:
             data = np.load(path, allow_pickle=False)
         except Exception as exc:
@@ -303,7 +307,9 @@ class SDFGrid:
     @staticmethod
     def _check_layout(origin, shape, cell_size):
         shape = tuple(int(s) for s in shape)
-        origin = np.asarray(origin.detach().cpu() if isinstance(origin, torch.Tensor) else origin, dtype=np.float64).reshape(-1)
+        if isinstance(origin, torch.Tensor):
+            origin = origin.detach().cpu()
+        origin = np.asarray(origin, dtype=np.float64).reshape(-1)
         if len(shape) not in (2, 3) or min(shape) < 2 or len(origin) != len(shape):
             raise ValueError(
                 f"need shape (X, Y) or (X, Y, Z) with at least 2 nodes per axis and an origin of the same "
@@ -359,7 +365,8 @@ class SDFGrid:
             >>> import numpy as np
             >>> from torch_gvimp.sdf import SDFGrid
             >>> occ = np.zeros((5, 5), bool); occ[2, 2] = True
-            >>> SDFGrid.from_occupancy(occ, (0, 0), 0.5).values[2, 0].item(), SDFGrid.from_occupancy(occ, (0, 0), 0.5).values[2, 2].item()
+            >>> sdf = SDFGrid.from_occupancy(occ, (0, 0), 0.5)
+            >>> sdf.values[2, 0].item(), sdf.values[2, 2].item()
             (1.0, -0.5)
         """
         if isinstance(occupancy, torch.Tensor):
@@ -373,12 +380,14 @@ class SDFGrid:
     def from_mesh(cls, meshes, origin, shape, cell_size, dtype=torch.float64, band=2.0) -> "SDFGrid":
         """Grid of the signed distance to one or more triangle meshes (3-D only).
 
-        Negative inside watertight meshes, positive outside; several meshes combine as
-        ``min_m sdf_m`` (like boxes). Exact within ``band`` cells of each surface (point–triangle
-        distances), and beyond it closest-point propagation through a Euclidean distance
-        transform, accurate to a small fraction of a cell; the sign comes from the parity of ray
-        crossings along z. See :func:`torch_gvimp.sdf.builders.mesh_grid_values`. A 300³ grid of
-        the ``wam_desk`` boxes takes seconds (``scripts/bench_sdf.py``).
+        Negative inside watertight meshes, positive outside (a mesh that is not watertight gets
+        an unsigned distance, with a warning); several meshes combine as ``min_m sdf_m`` (like
+        boxes). Exact within ``band`` cells of each surface (point–triangle distances); beyond
+        it, nearest-triangle propagation through a Euclidean distance transform, within about a
+        third of a cell; the sign comes from the parity of ray crossings along z. See
+        :func:`torch_gvimp.sdf.builders.mesh_grid_values` for the scheme. The 300³ ``wam_desk``
+        grid takes about 20 s of one core (``scripts/bench_sdf.py``); it does not call
+        ``trimesh.proximity`` on every node.
 
         Args:
             meshes: a ``trimesh.Trimesh`` or a list of them.
