@@ -37,7 +37,7 @@ _TIGHT = True
 CONFIDENCE = 0.997
 #: The GPMP2 baseline of these scripts: Levenberg–Marquardt started at λ0 = 1e-5 (the default initial
 #: λ of GTSAM, on which GPMP2's reference implementation is built: nearly Gauss–Newton first steps),
-#: at most 100 iterations. The library's own default is λ0 = 1e-2 (exploration.py reports both).
+#: at most 100 iterations. The library's default is the same λ0 = 1e-5; exploration.py also runs λ0 = 1e-2.
 GPMP2_KW = dict(iterations=100, damping=1e-5)
 
 

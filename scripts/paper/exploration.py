@@ -6,7 +6,7 @@ Scene narrow_gap, settings of narrow_gap.py. Every planner starts from the same 
 resampled at equal arc length, finite-difference velocities):
 GVI-MP with r = 1.5 (PSD and the paper's plain "stein" Hessian), GPMP2 with r = 0.5 and, for the
 paper's footnote, r = 1.5. GPMP2 is Levenberg–Marquardt from λ0 = 1e-5 (GTSAM's default); the
-library's own default λ0 = 1e-2 is run too, because the outcome depends on it.
+larger damping λ0 = 1e-2 is run too, because the outcome depends on it.
 
 Route classification: where the mean crosses the middle of the boxes' y-range (|x| < 1: go-through,
 |x| > 7: go-around, else in an obstacle). A sweep over the via-points' x (−8.5 … −12) checks that
@@ -46,7 +46,7 @@ PLANNERS = {   # key: (label, kind, radius, options)
     "gvi_r1.5_stein": ("GVI-MP, r = 1.5, stein Hessian", "gvi", 1.5, dict(hessian="stein")),
     "gpmp2_r0.5": ("GPMP2, r = 0.5 (λ0 = 1e-5)", "gpmp2", 0.5, dict(C.GPMP2_KW)),
     "gpmp2_r1.5": ("GPMP2, r = 1.5 (λ0 = 1e-5)", "gpmp2", 1.5, dict(C.GPMP2_KW)),
-    "gpmp2_r0.5_lm1e-2": ("GPMP2, r = 0.5 (λ0 = 1e-2, library default)", "gpmp2", 0.5,
+    "gpmp2_r0.5_lm1e-2": ("GPMP2, r = 0.5 (λ0 = 1e-2)", "gpmp2", 0.5,
                           dict(C.GPMP2_KW, damping=1e-2)),
 }
 
@@ -97,7 +97,7 @@ def main(argv=None) -> dict:
                 S["gpmp2_r1.5"]["route"] == "go-through" and not S["gpmp2_r1.5"]["collision_free"],
                 f"{S['gpmp2_r1.5']['route']}, sphere clearance {S['gpmp2_r1.5']['sphere_clearance']:.2f} m; sweep: "
                 f"go-through in {count('gpmp2_r1.5', 'go-through')}"),
-        C.claim("the same holds for GPMP2 with the library's default damping λ0 = 1e-2",
+        C.claim("the same holds for GPMP2 with a larger damping λ0 = 1e-2",
                 S["gpmp2_r0.5_lm1e-2"]["route"] == "go-through",
                 f"{S['gpmp2_r0.5_lm1e-2']['route']}; sweep: go-through in {count('gpmp2_r0.5_lm1e-2', 'go-through')}",
                 paper=False),

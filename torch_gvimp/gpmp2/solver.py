@@ -57,7 +57,7 @@ class GPMP2:
 
     Args:
         iterations: most LM iterations.
-        damping: initial λ; multiplied by ``damping_up`` on a rejected step, divided by
+        damping: initial λ (default 1e-5, GTSAM's, on which GPMP2 is built); multiplied by ``damping_up`` on a rejected step, divided by
             ``damping_down`` on an accepted one (per batch element).
         tol: stop an element when its relative cost decrease falls below tol.
         min_damping, max_damping: bounds on λ (an element whose λ exceeds the maximum stops).
@@ -74,7 +74,7 @@ class GPMP2:
     """
 
     iterations: int = 50
-    damping: float = 1e-2
+    damping: float = 1e-5
     damping_up: float = 10.0
     damping_down: float = 10.0
     min_damping: float = 1e-9
