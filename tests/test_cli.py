@@ -383,3 +383,19 @@ def test_rank_groups_identical_plans_and_orders_by_total():
     assert totals == sorted(totals)
     with pytest.raises(ValueError, match="threshold must be a finite distance > 0"):
         explore.rank(r, threshold=0.0)
+
+
+def test_dataset_subcommand_plans_a_jsonl_file_and_records_a_broken_line(tmp_path):
+    problems = tmp_path / "problems.jsonl"
+    problems.write_text('{"scene": "narrow_gap", "planner": {"iterations": 3, "low_temp_iterations": 2}}\n'
+                        '{"scene": "no_such_scene"}\n')
+    out = tmp_path / "ds"
+    proc = subprocess.run([sys.executable, "-m", "torch_gvimp", "dataset", str(problems), "--out", str(out),
+                           "--workers", "1", "--backend", "local", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    text = json.dumps(summary)
+    assert "no_such_scene" in text                      # the broken problem's error is recorded
+    from torch_gvimp.distributed import load_results
+    res = load_results(out)
+    assert len(res) == 2

@@ -117,6 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--mesh-dir", help="folder for package:// and relative mesh paths")
     _add_debug(f)
     f.set_defaults(func=cmd_spheres)
+
+    # `dataset` has its own parser (torch_gvimp.distributed); listed here for --help
+    sub.add_parser("dataset", add_help=False,
+                   help="plan many problems from a JSONL file in shards, on Ray workers when Ray is installed "
+                        "(torch-gvimp dataset problems.jsonl --out DIR --workers K [--address ray://...])")
     return parser
 
 
@@ -429,6 +434,10 @@ def _one_line(err) -> str:
 
 def main(argv=None) -> int:
     """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "dataset":
+        from .distributed import dataset_main
+        return dataset_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
