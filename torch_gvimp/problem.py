@@ -212,6 +212,22 @@ class Problem:
         out.goal_factor = BoundaryFactor(self.n_states - 1, out.goal_state, self.goal_cov)
         return out
 
+    def subset(self, idx: torch.Tensor) -> "Problem":
+        """The problems idx (index tensor) of a batched problem (shares everything else)."""
+        import copy
+        out = copy.copy(self)
+        def pick(t):
+            t = torch.as_tensor(t)
+            return t[idx] if t.ndim and t.shape[0] > 1 else t
+        out.start_state, out.goal_state = pick(self.start_state), pick(self.goal_state)
+        out.boundary_cov, out.goal_cov = pick(self.boundary_cov), pick(self.goal_cov)
+        out.start_factor = BoundaryFactor(0, out.start_state, out.boundary_cov)
+        out.goal_factor = BoundaryFactor(self.n_states - 1, out.goal_state, out.goal_cov)
+        if self.gp.weight.shape[0] > 1:
+            out.gp = copy.copy(self.gp)
+            out.gp.weight = self.gp.weight[idx]
+        return out
+
     def straight_line(self, batch: int = 1) -> torch.Tensor:
         """Straight line in configuration space with velocity (goal − start)/total_time: (B, N, D)."""
         q0, q1 = self.start_state[:, : self.dof], self.goal_state[:, : self.dof]

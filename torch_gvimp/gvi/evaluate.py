@@ -53,6 +53,26 @@ class Evaluation:
     cov_lower: torch.Tensor
     moments: list | None = field(default=None)
 
+    def _map(self, fn, other=None) -> "Evaluation":
+        moments = None
+        if self.moments is not None:
+            fields = ("scale_tril", "e", "e_xi", "e_xixi")
+            moments = [Moments(*(fn(getattr(a, f), None if other is None else getattr(b, f)) for f in fields))
+                       for a, b in zip(self.moments, self.moments if other is None else other.moments)]
+        pick = (lambda k, v: fn(v, None if other is None else other.costs[k]))
+        return Evaluation({k: pick(k, v) for k, v in self.costs.items()},
+                          fn(self.ok, None if other is None else other.ok),
+                          fn(self.cov_diag, None if other is None else other.cov_diag),
+                          fn(self.cov_lower, None if other is None else other.cov_lower), moments)
+
+    def take(self, idx) -> "Evaluation":
+        """The batch elements idx (index tensor or bool mask)."""
+        return self._map(lambda a, _: a[idx])
+
+    def put(self, idx: torch.Tensor, sub: "Evaluation") -> "Evaluation":
+        """A copy with batch elements idx (index tensor) replaced by those of sub."""
+        return self._map(lambda a, b: a.index_copy(0, idx, b), sub)
+
     def select(self, mask: torch.Tensor, other: "Evaluation") -> "Evaluation":
         """Per batch element: self where mask (B,), else other."""
         def w(a, b):

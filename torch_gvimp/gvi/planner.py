@@ -284,25 +284,39 @@ class GVIPlanner:
         new_mean, new_prec, new_ev = mean, prec, ev
         for b in range(1, self.backtracks + 1):
             s = self.step_size ** b
-            cand_mean = mean + s * dmu
-            cand_prec = prec.lerp(H, s)
-            cand = evaluate(problem, cand_mean, cand_prec, T, rule, **ev_kw)
-            V = cand.costs["total"]
-            acc = active & ~accepted & cand.ok & torch.isfinite(V) & (V <= V0 + roundoff)
-            if b == 1 and bool(acc.all()):
-                # the common case: every element takes the first step; nothing to merge
-                new_mean, new_prec, new_ev = cand_mean, cand_prec, cand
-                step = torch.full_like(step, s)
-                accepted = acc
-                break
-            new_mean = torch.where(acc[:, None, None], cand_mean, new_mean)
-            new_prec = cand_prec.where(acc, new_prec)
-            new_ev = cand.select(acc, new_ev)
-            step = torch.where(acc, torch.full_like(step, s), step)
-            accepted = accepted | acc
+            todo = active & ~accepted
+            if b == 1 and bool(todo.all()):
+                cand_mean = mean + s * dmu
+                cand_prec = prec.lerp(H, s)
+                cand = evaluate(problem, cand_mean, cand_prec, T, rule, **ev_kw)
+                V = cand.costs["total"]
+                acc = todo & cand.ok & torch.isfinite(V) & (V <= V0 + roundoff)
+                if bool(acc.all()):
+                    # the common case: every element takes the first step; nothing to merge
+                    new_mean, new_prec, new_ev = cand_mean, cand_prec, cand
+                    step = torch.full_like(step, s)
+                    accepted = acc
+                    break
+                idx = torch.arange(B, device=mean.device)
+            else:
+                # only the elements still searching are evaluated (one stuck seed does not make
+                # the whole batch pay for its backtracking)
+                idx = todo.nonzero().squeeze(1)
+                sub_problem = problem.subset(idx) if problem.batch_size > 1 else problem
+                cand_mean = mean[idx] + s * dmu[idx]
+                cand_prec = prec.index(idx).lerp(H.index(idx), s)
+                cand = evaluate(sub_problem, cand_mean, cand_prec, T, rule, **ev_kw)
+                V = cand.costs["total"]
+                acc = cand.ok & torch.isfinite(V) & (V <= V0[idx] + roundoff[idx])
+            took = idx[acc]
+            if took.numel():
+                new_mean = new_mean.index_copy(0, took, cand_mean[acc])
+                new_prec = new_prec.put(took, cand_prec.index(acc))
+                new_ev = new_ev.put(took, cand.take(acc))
+                step = step.index_fill(0, took, s)
+                accepted = accepted.index_fill(0, took, True)
             if not bool((active & ~accepted).any()):
                 break
-        # convergence: tiny accepted steps, or no step size that lowers V
         # Λ entries are compared with sqrt(Λ_aa Λ_bb), their Cauchy–Schwarz scale (scale free)
         mu_scale = 1 + mean.abs().flatten(1).amax(-1)
         dmu_max = (step[:, None, None] * dmu).abs().flatten(1).amax(-1)

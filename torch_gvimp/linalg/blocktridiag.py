@@ -165,6 +165,11 @@ class BlockTridiag:
             idx = slice(idx, idx + 1)
         return BlockTridiag(self.diag[idx], self.lower[idx])
 
+
+    def put(self, idx: torch.Tensor, other: "BlockTridiag") -> "BlockTridiag":
+        """A copy with batch elements idx (index tensor) replaced by other's."""
+        return BlockTridiag(self.diag.index_copy(0, idx, other.diag), self.lower.index_copy(0, idx, other.lower))
+
     def detach(self) -> "BlockTridiag":
         return BlockTridiag(self.diag.detach(), self.lower.detach())
 
