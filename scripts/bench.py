@@ -104,17 +104,24 @@ def share_outside_fk_sdf(problem, pl):
 
 
 def memory_case(name):
-    """Run one case and print its peak resident memory (MB) as JSON (used in a subprocess)."""
-    import resource
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    """Run one case and print its peak resident memory (MB) as JSON (used in a subprocess).
+
+    Reads VmHWM from /proc/self/status: ru_maxrss survives exec on Linux and would report the
+    parent's peak."""
+    def hwm_mb():
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+        return float("nan")
+    base = hwm_mb()
     if name == "wam750":
         p = wam_problem(750)
         planner(tg.SparseGrid(2)).solve(p)
     elif name == "wam100x64":
         p = wam_problem(100)
         planner(tg.SparseGrid(2)).solve(p, seeds=64)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"case": name, "peak_mb": peak / 1024, "baseline_mb": base / 1024}))
+    print(json.dumps({"case": name, "peak_mb": hwm_mb(), "baseline_mb": base}))
 
 
 def run_memory(name):
