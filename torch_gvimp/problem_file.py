@@ -723,7 +723,11 @@ def _kind_defaults(robot):
     from .robots import PointRobot
     if isinstance(robot, PointRobot):
         return {"problem": {}, "planner": {}}
-    return ARM3D_DEFAULTS if robot.workspace_dim == 3 else ARM2D_DEFAULTS
+    if robot.workspace_dim == 3:
+        # 3-D arms: the settings chosen by scripts/success_rate.py (torch_gvimp/defaults.py)
+        from . import defaults
+        return {"problem": defaults.problem_defaults(robot), "planner": defaults.planner_defaults(robot)}
+    return ARM2D_DEFAULTS
 
 
 # ---------------------------------------------------------------------------------------------
