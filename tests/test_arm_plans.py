@@ -53,10 +53,14 @@ def test_wam_float32_gives_the_same_collision_verdict(wam_plans):
 
 
 def test_two_link_arm_one_obstacle():
+    """The planar-arm defaults (defaults.py: σ_obs 0.002, N 30) plan around the box. SPEC's scene
+    settings (σ_obs 0.01) are too soft for this: at T = 10 their exact optimum (closed-form limit
+    expectations) sits 3–6 cm inside the box."""
+    from torch_gvimp import defaults as tgd
     scene = tg.scenes.load("one_obstacle")
-    p = scene.make_problem(0)
+    p = scene.make_problem(0, **tgd.problem_defaults("planar_2link"))
     assert not p.collision_free(p.straight_line()).item()         # the straight line hits the box
-    r = scene.make_planner().solve(p)
+    r = tg.GVIPlanner(**tgd.planner_defaults("planar_2link")).solve(p)
     assert r.collision_free.item()
     from torch_gvimp.sdf import box_signed_distance
     q = r.mean[0, 1:-1, :2]

@@ -1,4 +1,5 @@
 """Joint- and velocity-limit factors (GPMP2's limit factors) for both planners."""
+import numpy as np
 import torch
 
 import torch_gvimp as tg
@@ -31,6 +32,56 @@ def test_limit_factor_residuals():
     v = VelocityLimitFactor(2, 1.5, sigma=0.04)
     x = torch.tensor([[0.0, 0.0, 2.0, -1.0], [0.0, 0.0, -3.0, 1.5]], dtype=f64)
     assert torch.allclose(v.residual(x), torch.tensor([[0.5, 0.0], [1.5, 0.0]], dtype=f64) / 0.2)
+
+
+def test_closed_form_limit_expectation_matches_integration_and_its_own_derivatives():
+    """E[ψ] of the joint-limit hinge under N(μ, Σ) against 1-D numerical integration per joint
+    (ψ is separable), and E[∇ψ] = ∂E/∂μ, E[∂²ψ/∂q_j²] = 2 ∂E/∂Σ_jj (Gaussian identities)."""
+    f = JointLimitFactor([-1.0, -2.0, -float("inf")], [1.0, float("inf"), 0.5], margin=0.1, sigma=0.01)
+    g = torch.Generator().manual_seed(3)
+    mu = (torch.randn(6, 3, generator=g, dtype=f64) * 1.2).requires_grad_(True)
+    A = torch.randn(6, 3, 3, generator=g, dtype=f64) * 0.4
+    cov = (A @ A.mT + 1e-3 * torch.eye(3, dtype=f64)).requires_grad_(True)
+    e, grad, hess = f.gaussian_moments(mu, cov)
+    # reference: trapezoid over ±12 σ of each joint's marginal
+    sd = torch.diagonal(cov, dim1=-2, dim2=-1).detach().sqrt()
+    u = torch.linspace(-12, 12, 20001, dtype=f64)
+    q = mu.detach()[..., None] + sd[..., None] * u                                   # (6, 3, P)
+    dens = torch.exp(-0.5 * u ** 2) / (2 * torch.pi) ** 0.5
+    lo, hi = f.lower + f.margin, f.upper - f.margin
+    viol = torch.relu(lo[:, None] - q) + torch.relu(q - hi[:, None])
+    ref = torch.trapezoid(0.5 * viol ** 2 / f.sigma * dens, u, dim=-1).sum(-1)
+    assert torch.allclose(e.detach(), ref, rtol=1e-6, atol=1e-9)
+    dmu, dcov = torch.autograd.grad(e.sum(), (mu, cov))
+    assert torch.allclose(grad, dmu, rtol=1e-9, atol=1e-12)
+    assert torch.allclose(torch.diagonal(hess, dim1=-2, dim2=-1), 2 * torch.diagonal(dcov, dim1=-2, dim2=-1),
+                          rtol=1e-9, atol=1e-12)
+    assert torch.count_nonzero(hess - torch.diag_embed(torch.diagonal(hess, dim1=-2, dim2=-1))) == 0
+    # a mean deep inside the limits with a small spread costs (almost) nothing
+    e0, _, _ = f.gaussian_moments(torch.zeros(1, 3, dtype=f64), 1e-4 * torch.eye(3, dtype=f64)[None])
+    assert float(e0) < 1e-300 or float(e0) == 0.0
+
+
+def test_planner_uses_the_closed_form_for_limits_and_it_equals_dense_quadrature():
+    """The evaluator's limit cost equals a fine tensor Gauss–Hermite rule on the same marginals."""
+    from torch_gvimp.gvi.evaluate import ClosedMoments, evaluate
+    p, init = bowed_wam_problem()
+    lam = tg.BlockTridiag.identity(1, p.n_states, p.state_dim, scale=50.0, dtype=f64)
+    ev = evaluate(p, init, lam, 1.0, tg.SphericalCubature())
+    assert isinstance(ev.moments[1], ClosedMoments)
+    f = p.joint_limit_factor
+    taps = p.taps_of(f)
+    zm, zc = taps.marginals(init, ev.cov_diag, ev.cov_lower, f.rows)
+    # joint by joint (ψ is separable): 1-D Gauss–Hermite with 200 nodes
+    x, w = (torch.from_numpy(a) for a in np.polynomial.hermite_e.hermegauss(200))
+    w = w / w.sum()
+    sd = torch.diagonal(zc, dim1=-2, dim2=-1).sqrt()
+    q = zm[..., None] + sd[..., None] * x
+    lo, hi = (f.lower + f.margin)[:, None], (f.upper - f.margin)[:, None]
+    ref = (0.5 * (torch.relu(lo - q) + torch.relu(q - hi)) ** 2 / f.sigma * w).sum((-1, -2))
+    ref = (ref * taps.mask.to(f64)).sum()
+    assert torch.allclose(ev.costs["limits"], ref, rtol=1e-3)
+    assert float(ev.costs["limits"]) > 1.0          # the bowed initialisation does violate joint 4
 
 
 def test_limits_are_on_by_default_for_urdf_robots_only():

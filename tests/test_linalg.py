@@ -173,6 +173,58 @@ def test_cyclic_flags_indefinite_elements_and_auto_switch():
     assert B.factor("sequential").ok.tolist() == [True, True, False]
     from torch_gvimp.linalg.cyclic import CyclicReduction
     from torch_gvimp.linalg.blocktridiag import CYCLIC_MIN_BLOCKS
-    assert isinstance(A.factor(), CyclicReduction) == (40 >= CYCLIC_MIN_BLOCKS)
+    from torch_gvimp.linalg import fastcpu
+    if fastcpu.available():       # CPU, no graph: the compiled sequential kernels
+        assert A.factor().linv is not None
+    assert isinstance(A.factor(), CyclicReduction) == (40 >= CYCLIC_MIN_BLOCKS and not fastcpu.available())
+    Ag = BlockTridiag(A.diag.clone().requires_grad_(True), A.lower)   # a graph: torch recursions
+    assert isinstance(Ag.factor(), CyclicReduction) == (40 >= CYCLIC_MIN_BLOCKS)
     with pytest.raises(ValueError, match="method must be"):
         A.factor("lu")
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("N,D", [(1, 3), (2, 4), (9, 4), (30, 14)])
+def test_compiled_cpu_kernels_equal_the_torch_recursions_and_dense(N, D, dtype):
+    """linalg.fastcpu (numba) gives the torch block Cholesky's factor, log det, solves, samples
+    and selected inverse, and dense torch.linalg's; indefinite elements are flagged alike."""
+    from torch_gvimp.linalg import fastcpu
+    if not fastcpu.available():
+        pytest.skip("numba not installed: the torch recursions are the only path")
+    A = random_spd(3, N, D)
+    diag = A.diag.clone()
+    if N > 1:
+        diag[1, N // 2] -= 1e3 * torch.eye(D, dtype=torch.float64)          # element 1 indefinite
+    A = BlockTridiag(diag.to(dtype), A.lower.to(dtype))
+    fast = A.cholesky()
+    assert fast.linv is not None
+    with torch.enable_grad():        # a graph forces the torch recursions
+        ref = BlockTridiag(A.diag.clone().requires_grad_(True), A.lower).cholesky()
+    assert ref.linv is None
+    tol = dict(rtol=1e-4, atol=1e-4) if dtype == torch.float32 else dict(rtol=1e-10, atol=1e-10)
+    assert fast.ok.tolist() == ref.ok.tolist() == ([True, False, True] if N > 1 else [True] * 3)
+    good = fast.ok
+    assert torch.allclose(fast.diag[good], ref.diag.detach()[good], **tol)
+    assert torch.allclose(fast.sub[good], ref.sub.detach()[good], **tol)
+    assert torch.allclose(fast.logdet()[good], ref.logdet().detach()[good], **tol)
+    assert torch.isnan(fast.logdet()[~good]).all()
+    g = torch.Generator().manual_seed(1)
+    b = torch.randn(3, N, D, 2, generator=g, dtype=torch.float64).to(dtype)
+    dense = A.to_dense().double()[good]
+    x = fast.solve(b)
+    # dense references one matrix at a time (a batched MKL LU nests OpenMP teams, which can hang
+    # on a busy 2-core machine)
+    ref_x = torch.stack([torch.linalg.solve(m, r.reshape(N * D, 2)) for m, r in zip(dense, b[good].double())])
+    assert torch.allclose(x[good].double(), ref_x.reshape(-1, N, D, 2), **tol)
+    assert torch.allclose(fast.solve(b[..., 0])[good], x[good, ..., 0], **tol)
+    assert torch.allclose(fast.solve_lower(b)[good], ref.solve_lower(b).detach()[good], **tol)
+    assert torch.allclose(fast.solve_upper(b)[good], ref.solve_upper(b).detach()[good], **tol)
+    eps = torch.randn(3, 5, N, D, generator=g, dtype=torch.float64).to(dtype)
+    assert torch.allclose(fast.sample(eps)[good], ref.sample(eps).detach()[good], **tol)
+    Sd, Sl = fast.selected_inverse()
+    S = torch.stack([torch.linalg.inv(m) for m in dense])
+    for i in range(N):
+        assert torch.allclose(Sd[good, i].double(), S[:, i * D:(i + 1) * D, i * D:(i + 1) * D], **tol)
+    for i in range(N - 1):
+        assert torch.allclose(Sl[good, i].double(), S[:, (i + 1) * D:(i + 2) * D, i * D:(i + 1) * D], **tol)
+    assert Sl.shape == (3, N - 1, D, D)

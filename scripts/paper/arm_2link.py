@@ -2,7 +2,9 @@
 
 Scene one_obstacle: the planar 2-link arm (two 0.5 m links, spheres of radius 0.05), one box,
 q (0, 0) → (π/2, 0), N = 50, total time 8, Qc = I, Σ_obs = 0.01 I, ε = 0.035, Λ₀ = 20 I,
-T = 1 for 10 iterations then T = 10 (20 in all).
+T = 1 for 10 iterations then T = 10 (20 in all). As in the paper, the arm has no joint limits
+(joint_limits=None): the shipped URDF's ±π limit blocks the fold of joint 2 past −π that the
+paper's plan makes, and with Σ_obs = 0.01 the optimum at T = 10 then sits a few cm inside the box.
 
 Convergence: the arm at every 7th support state of the mean after selected iterations.
 Samples: the mean configurations (solid) and configurations sampled from the final q (faint);
@@ -56,7 +58,7 @@ def setup_axes(ax, scene):
 def main(argv=None) -> dict:
     args = C.parse_args(argv, __doc__)
     scene = tg.scenes.load(SCENE)
-    problem = scene.make_problem(0)
+    problem = scene.make_problem(0, joint_limits=None)        # the paper's arm has no joint limits
     robot = problem.robot
     rec = C.Recorder()
     planner = scene.make_planner(callback=rec)

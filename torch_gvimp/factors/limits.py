@@ -4,8 +4,23 @@
     velocity: e(q̇) = max(0, |q̇| − v_max) / √σ_vel
 
 Both are least-squares state factors (ψ = ½‖e‖²) reported under the cost part "limits".
+
+The joint-limit factor is separable per joint, so its Gaussian expectation is exact in closed
+form (:meth:`JointLimitFactor.gaussian_moments`): with u = a − q ~ N(d, s²) for a lower bound a,
+d = a − μ, α = d / s,
+
+    E[max(0, u)²]       = (d² + s²) Φ(α) + d s φ(α),
+    E[∂_q max(0, u)²]   = −2 (d Φ(α) + s φ(α)),
+    E[∂²_q max(0, u)²]  = 2 Φ(α),
+
+and the mirror image for the upper bound. The GVI planner uses these instead of quadrature: a
+stiff limit (σ_lim = 1e-6) evaluated at a handful of cubature nodes is a poor, jumpy estimate
+that made most line searches backtrack; the closed form is exact, smooth and its Hessian is
+diagonal and nonnegative.
 """
 from __future__ import annotations
+
+import math
 
 import torch
 
@@ -42,6 +57,43 @@ class JointLimitFactor(StateFactor):
         big = torch.finfo(q.dtype).max / 4
         lo, hi = lo.clamp(min=-big), hi.clamp(max=big)
         return (torch.relu(lo - q) + torch.relu(q - hi)) / self.sigma ** 0.5
+
+    closed_form = True
+
+    def gaussian_moments(self, mean: torch.Tensor, cov: torch.Tensor, want_derivatives: bool = True):
+        """Exact E[ψ] (...,), E[∇ψ] (..., n) and E[∇²ψ] (..., n, n) (diagonal) under
+        q ~ N(mean, cov): mean (..., n), cov (..., n, n); only the variances enter."""
+        var = torch.diagonal(cov, dim1=-2, dim2=-1)
+        tiny = torch.finfo(mean.dtype).tiny ** 0.5
+        s = var.clamp_min(tiny * tiny).sqrt()
+        lo, hi, finite = self._bounds(mean)
+        finite = finite.reshape(2, *([1] * (mean.ndim - 1)), -1)
+        # both bounds at once: d = distance of the mean beyond the bound, (2, ..., n)
+        d = torch.stack([lo - mean, mean - hi])
+        a = d / s
+        Phi = torch.special.ndtr(a) * finite
+        phi = torch.exp(-0.5 * a.square()) * (finite / math.sqrt(2.0 * math.pi))
+        c = 0.5 / self.sigma
+        e = c * ((d.square() + var) * Phi + d * s * phi).sum(0).sum(-1)
+        if not want_derivatives:
+            return e, None, None
+        dphi = d * Phi + s * phi
+        g = 2.0 * c * (dphi[1] - dphi[0])
+        h = 2.0 * c * Phi.sum(0)
+        return e, g, torch.diag_embed(h)
+
+    def _bounds(self, like: torch.Tensor):
+        """(lo, hi) with infinite limits clamped to a finite stand-in, and a (2, n) mask that is 0
+        for the infinite ones; cached per dtype/device."""
+        key = (like.dtype, like.device)
+        cache = self.__dict__.setdefault("_bound_cache", {})
+        if key not in cache:
+            lo = (self.lower + self.margin).to(like)
+            hi = (self.upper - self.margin).to(like)
+            finite = torch.stack([torch.isfinite(lo), torch.isfinite(hi)]).to(like.dtype)
+            big = torch.finfo(like.dtype).max ** 0.25   # keeps d² finite where a limit is infinite
+            cache[key] = (lo.clamp(-big, big), hi.clamp(-big, big), finite)
+        return cache[key]
 
 
 class VelocityLimitFactor(StateFactor):

@@ -21,6 +21,14 @@ class StateFactor:
 
     name: str = "custom"
     rows: int
+    #: True when the factor gives E_q[ψ], E_q[∇ψ] and E_q[∇²ψ] of a Gaussian marginal in closed
+    #: form (:meth:`gaussian_moments`); the evaluator then uses them instead of quadrature.
+    closed_form: bool = False
+
+    def gaussian_moments(self, mean: torch.Tensor, cov: torch.Tensor, want_derivatives: bool = True):
+        """Closed-form E[ψ] (...,), E[∇ψ] (..., r) and E[∇²ψ] (..., r, r) under z ~ N(mean, cov),
+        mean (..., r), cov (..., r, r); only for factors with ``closed_form = True``."""
+        raise NotImplementedError(f"{type(self).__name__} has no closed-form Gaussian expectation")
 
     def psi(self, z: torch.Tensor) -> torch.Tensor:
         """Cost ψ(z): (..., rows) → (...,)."""

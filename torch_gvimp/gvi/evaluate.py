@@ -14,7 +14,7 @@ Shapes: B batch, N support states, D = 2n, J taps per segment, r rows of a facto
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 
@@ -40,6 +40,23 @@ class Moments:
 
 
 @dataclass
+class ClosedMoments:
+    """Closed-form moments of a state factor with ``closed_form = True`` at every tap.
+
+    e: (B, N−1, J) E[ψ]; grad: (B, N−1, J, r) E[∇ψ]; hess: (B, N−1, J, r, r) E[∇²ψ]
+    (zero at inactive taps). By Stein's lemma these equal the quadrature forms g_z and H_z."""
+
+    e: torch.Tensor
+    grad: torch.Tensor
+    hess: torch.Tensor
+
+
+def _map_moments(fn, a, b=None):
+    """fn applied field by field to moments a (and b of the same kind)."""
+    return type(a)(*(fn(getattr(a, f.name), None if b is None else getattr(b, f.name)) for f in fields(a)))
+
+
+@dataclass
 class Evaluation:
     """V and everything the natural-gradient step needs, at one (μ, Λ).
 
@@ -56,8 +73,7 @@ class Evaluation:
     def _map(self, fn, other=None) -> "Evaluation":
         moments = None
         if self.moments is not None:
-            fields = ("scale_tril", "e", "e_xi", "e_xixi")
-            moments = [Moments(*(fn(getattr(a, f), None if other is None else getattr(b, f)) for f in fields))
+            moments = [_map_moments(fn, a, None if other is None else b)
                        for a, b in zip(self.moments, self.moments if other is None else other.moments)]
         pick = (lambda k, v: fn(v, None if other is None else other.costs[k]))
         return Evaluation({k: pick(k, v) for k, v in self.costs.items()},
@@ -80,8 +96,7 @@ class Evaluation:
             return torch.where(m, a, b)
         moments = None
         if self.moments is not None and other.moments is not None:
-            moments = [Moments(*(w(getattr(a, f), getattr(b, f)) for f in ("scale_tril", "e", "e_xi", "e_xixi")))
-                       for a, b in zip(self.moments, other.moments)]
+            moments = [_map_moments(w, a, b) for a, b in zip(self.moments, other.moments)]
         return Evaluation({k: w(v, other.costs[k]) for k, v in self.costs.items()}, w(self.ok, other.ok),
                           w(self.cov_diag, other.cov_diag), w(self.cov_lower, other.cov_lower), moments)
 
@@ -91,6 +106,13 @@ def _factor_moments(problem, factor, mean, cov_diag, cov_lower, rule, want_momen
     taps = problem.taps_of(factor)
     rule = getattr(factor, "quadrature", None) or rule                  # a factor may bring its own rule
     zm, zc = taps.marginals(mean, cov_diag, cov_lower, factor.rows)      # (B, S, J, r), (B, S, J, r, r)
+    if getattr(factor, "closed_form", False):                             # exact, no quadrature
+        mask = taps.mask.to(mean.dtype)                                   # (S, J)
+        e, g, h = factor.gaussian_moments(zm, zc, want_moments)
+        e = e * mask
+        if not want_moments:
+            return e, None
+        return e, ClosedMoments(e, g * mask[..., None], h * mask[..., None, None])
     L, info = torch.linalg.cholesky_ex(zc)
     eye = torch.eye(factor.rows, dtype=zc.dtype, device=zc.device)
     L = torch.where((info == 0)[..., None, None], L, eye)
@@ -206,6 +228,10 @@ def natural_gradient(problem, mean: torch.Tensor, ev: Evaluation, temperature, h
     lower = lower.clone()
     for f, m in zip(problem.state_factors, ev.moments):
         r = f.rows
+        if isinstance(m, ClosedMoments):            # exact E[∇ψ], E[∇²ψ] (PSD for a convex ψ)
+            gf, df, lf = problem.taps_of(f).scatter(m.grad, m.hess, r)
+            g, diag, lower = g + gf, diag + df, lower + lf
+            continue
         eye = torch.eye(r, dtype=mean.dtype, device=mean.device)
         gz = torch.linalg.solve_triangular(m.scale_tril.mT, m.e_xi.unsqueeze(-1), upper=True).squeeze(-1)
         inner = m.e_xixi - m.e[..., None, None] * eye

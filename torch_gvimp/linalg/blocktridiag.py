@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import torch
 
+from . import fastcpu
+
 __all__ = ["BlockTridiag", "BlockCholesky", "CYCLIC_MIN_BLOCKS"]
 
 #: From this many blocks on, :meth:`BlockTridiag.factor` uses cyclic reduction (fewer, larger
@@ -201,6 +203,9 @@ class BlockTridiag:
         Never raises for an indefinite element: its failed blocks are replaced by the identity so
         the other elements keep finite numbers; check ``ok`` before trusting that element."""
         B, N, D, _ = self.diag.shape
+        if fastcpu.usable(self.diag, self.lower):
+            Ld, Linv, C, ok = fastcpu.factor(self.diag, self.lower)
+            return BlockCholesky(Ld, C, ok, Linv)
         eye = torch.eye(D, dtype=self.dtype, device=self.device)
         Ld, C = [], []
         ok = torch.ones(B, dtype=torch.bool, device=self.device)
@@ -223,10 +228,15 @@ class BlockTridiag:
         """Factorisation with ``logdet``, ``solve``, ``selected_inverse``, ``sample`` and ``ok``.
 
         method: "sequential" (block Cholesky, N steps), "cyclic" (odd–even reduction,
-        log₂ N steps of batched work; see :mod:`.cyclic`) or "auto" (cyclic from
-        ``CYCLIC_MIN_BLOCKS`` blocks on). Both give the same numbers to rounding."""
+        log₂ N steps of batched work; see :mod:`.cyclic`) or "auto": on the CPU without an
+        autograd graph the compiled sequential kernels of :mod:`.fastcpu` (when numba is
+        installed), otherwise cyclic from ``CYCLIC_MIN_BLOCKS`` blocks on. All give the same
+        numbers to rounding."""
         if method == "auto":
-            method = "cyclic" if self.n_blocks >= CYCLIC_MIN_BLOCKS else "sequential"
+            if fastcpu.usable(self.diag, self.lower):
+                method = "sequential"
+            else:
+                method = "cyclic" if self.n_blocks >= CYCLIC_MIN_BLOCKS else "sequential"
         if method == "sequential":
             return self.cholesky()
         if method == "cyclic":
@@ -278,11 +288,18 @@ class BlockCholesky:
         diag: (B, N, D, D) lower-triangular diagonal blocks of L.
         sub: (B, N-1, D, D) sub-diagonal blocks L[i+1, i].
         ok: (B,) bool, True where Λ was positive definite.
+        linv: (B, N, D, D) the inverses Ld[i]⁻¹ when the factor came from the compiled CPU
+            kernels (:mod:`.fastcpu`), which then also run the solves and the selected
+            inversion; None for the torch recursions.
     """
 
     diag: torch.Tensor
     sub: torch.Tensor
     ok: torch.Tensor
+    linv: torch.Tensor | None = None
+
+    def _fast(self, *others) -> bool:
+        return self.linv is not None and fastcpu.usable(self.diag, self.sub, *others)
 
     def logdet(self) -> torch.Tensor:
         """log det Λ = 2 Σ log diag(L): (B,), NaN where not positive definite."""
@@ -291,6 +308,8 @@ class BlockCholesky:
 
     def solve_lower(self, b: torch.Tensor) -> torch.Tensor:
         """L⁻¹ b, b (B, N, D, K)."""
+        if self._fast(b):
+            return fastcpu.solve(self.linv, self.sub, b, "lower")
         N = self.diag.shape[1]
         y = [_tril_solve(self.diag[:, 0], b[:, 0])]
         for i in range(1, N):
@@ -299,6 +318,8 @@ class BlockCholesky:
 
     def solve_upper(self, y: torch.Tensor) -> torch.Tensor:
         """L⁻ᵀ y, y (B, N, D, K)."""
+        if self._fast(y):
+            return fastcpu.solve(self.linv, self.sub, y, "upper")
         N = self.diag.shape[1]
         x = [None] * N
         x[N - 1] = _tril_solve(self.diag[:, N - 1], y[:, N - 1], transpose=True)
@@ -311,6 +332,9 @@ class BlockCholesky:
         vec = b.ndim == 3
         if vec:
             b = b.unsqueeze(-1)
+        if self._fast(b):
+            x = fastcpu.solve(self.linv, self.sub, b)
+            return x.squeeze(-1) if vec else x
         x = self.solve_upper(self.solve_lower(b))
         return x.squeeze(-1) if vec else x
 
@@ -321,6 +345,8 @@ class BlockCholesky:
 
     def selected_inverse(self):
         """(Σ[i,i] (B, N, D, D), Σ[i+1,i] (B, N-1, D, D)) of Σ = Λ⁻¹ (backward recursion)."""
+        if self._fast():
+            return fastcpu.selected_inverse(self.linv, self.sub)
         B, N, D, _ = self.diag.shape
         eye = torch.eye(D, dtype=self.diag.dtype, device=self.diag.device).expand(B, D, D)
         Linv = _tril_solve(self.diag, eye.unsqueeze(1).expand(B, N, D, D))   # Ld[i]⁻¹, all at once

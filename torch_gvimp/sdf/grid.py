@@ -194,19 +194,27 @@ class SDFGrid:
         u = torch.clamp(u_raw, torch.zeros_like(upper), upper)
         # NaN points: index with 0, keep NaN in t so the value comes out NaN
         lo = torch.floor(torch.nan_to_num(u, nan=0.0)).clamp(max=max_lo)
-        t = u - lo
+        t = (u - lo).T                                                   # (d, M): one row per axis
         base = (lo.to(torch.int64) * strides).sum(-1)
-        index = base.unsqueeze(-1) + offsets  # (M, 2^d) linear indices of the cell's corners
+        index = offsets.unsqueeze(-1) + base                             # (2^d, M) corners, C order
         corner = flat.index_select(0, index.view(-1)).view(index.shape)  # the single gather
         return points.shape[:-1], u_raw, upper, t, corner
 
     @staticmethod
-    def _outer(factors):
-        """Π_a w_a[b_a] over corners in C order: factors is a list of d tensors (M, 2) → (M, 2^d)."""
-        w = factors[0]
-        for f in factors[1:]:
-            w = (w.unsqueeze(-1) * f.unsqueeze(-2)).reshape(w.shape[0], w.shape[1] * f.shape[1])
-        return w
+    def _lerp(corner, t, slope_axis=None, slope=None):
+        """Multilinear interpolation of corner values (2^d, M) (C order, axis 0 slowest) at
+        fractions t (d, M); with ``slope_axis`` a, the a-th factor is replaced by the finite
+        difference × ``slope`` (M,): the partial derivative along axis a. Every step works on
+        contiguous rows of length M (fast on CPU and GPU)."""
+        v = corner
+        for a in range(t.shape[0]):
+            h = v.shape[0] // 2
+            lo_half, hi_half = v[:h], v[h:]
+            if a == slope_axis:
+                v = (hi_half - lo_half) * slope
+            else:
+                v = lo_half + t[a] * (hi_half - lo_half)
+        return v[0]
 
     def __call__(self, points):
         """Signed distance by multilinear interpolation.
@@ -218,8 +226,7 @@ class SDFGrid:
             (...,) interpolated signed distances.
         """
         lead, _, _, t, corner = self._prepare(points)
-        w = self._outer([torch.stack((1 - t[:, a], t[:, a]), -1) for a in range(self.dim)])
-        return (w * corner).sum(-1).reshape(lead)
+        return self._lerp(corner, t).reshape(lead)
 
     def value_and_grad(self, points):
         """Signed distance and its analytic gradient w.r.t. the points.
@@ -236,15 +243,9 @@ class SDFGrid:
         """
         lead, u_raw, upper, t, corner = self._prepare(points)
         d = self.dim
-        lin = [torch.stack((1 - t[:, a], t[:, a]), -1) for a in range(d)]
-        value = (self._outer(lin) * corner).sum(-1)
-        inside = (u_raw >= 0) & (u_raw <= upper)
-        slope = torch.tensor([-1.0, 1.0], dtype=t.dtype, device=t.device) / self._cell_size
-        grads = []
-        for a in range(d):
-            factors = list(lin)
-            factors[a] = slope.expand(t.shape[0], 2) * inside[:, a : a + 1].to(t.dtype)
-            grads.append((self._outer(factors) * corner).sum(-1))
+        value = self._lerp(corner, t)
+        inside = ((u_raw >= 0) & (u_raw <= upper)).to(t.dtype).T / self._cell_size   # (d, M)
+        grads = [self._lerp(corner, t, a, inside[a]) for a in range(d)]
         return value.reshape(lead), torch.stack(grads, -1).reshape(*lead, d)
 
     # ------------------------------------------------------------------ files
