@@ -284,6 +284,72 @@ def run(robot_name="wam", scene_name="wam_desk", problems=100, seed=0, seeds=Non
     return {"settings": settings, "summary": summary, "records": records, "pairs": pairs_out}
 
 
+# ---------------------------------------------------------------------------------------------
+# ablation: what each lever of the defaults adds
+# ---------------------------------------------------------------------------------------------
+
+def ablation_rows(scene, robot):
+    """(name, (problem kwargs, planner kwargs, strategy dict)) rows: cumulative from the scene's
+    settings (SPEC §5) run as one plain batch (straight line + raw GP-bridge seeds, the plain
+    lowest-V pick) to the library defaults, then one change of the defaults per row."""
+    P, PL = tgd.problem_defaults(robot), tgd.planner_defaults(robot)
+    p0 = dict(scene.problem, interpolation=0, limit_margin=0.0)
+    pl0 = dict(scene.planner)
+    st0 = dict(init="bridge", keep_inside_limits=False, select="total", polish_iterations=0, restarts=0)
+    st1 = dict(st0, select="checked")
+    st2 = dict(st1, keep_inside_limits=True)
+    st3 = dict(st2, init="mixed")
+    p2 = dict(p0, limit_margin=P.get("limit_margin", 0.0))
+    return [
+        ("scene settings (SPEC §5), one batch, lowest V", (p0, pl0, st0)),
+        ("+ pick lowest V among own-check passes", (p0, pl0, st1)),
+        ("+ seeds inside the limits, limit margin", (p2, pl0, st2)),
+        ("+ via-point seeds (mixed init)", (p2, pl0, st3)),
+        ("+ defaults' problem and schedule", (P, PL, st3)),
+        ("+ polish with GP-interpolated collisions", (P, PL, dict(restarts=0))),
+        ("+ restarts = the defaults", (P, PL, {})),
+        ("defaults, collision interpolation 1 while planning", (dict(P, interpolation=1), PL, {})),
+        ("defaults, high temperature 100", (P, dict(PL, high_temperature=100.0), {})),
+        ("defaults, bridge seeds only", (P, PL, dict(init="bridge"))),
+        ("defaults without the limit margin", (dict(P, limit_margin=0.0), PL, {})),
+    ]
+
+
+def ablation(robot_name="wam", scene_name="wam_desk", problems=40, seed=4, seeds=None, dtype=torch.float32,
+             rows=None, log=print, **check_kw):
+    """Success of GVI-MP (1 and K seeds) for every ablation row on the same problems."""
+    scene = tg.scenes.load(scene_name)
+    robot = tg.robots.load(robot_name, **(scene.robot_kwargs if robot_name == scene.robot else {}))
+    K = tgd.default_seeds(robot) if seeds is None else int(seeds)
+    pairs = sample_problems(robot, scene, problems, seed)
+    rows = ablation_rows(scene, robot) if rows is None else rows
+    table = []
+    for name, (pk, plk, stk) in rows:
+
+        def strategy(problem, k, gen, plk=plk, stk=stk):
+            return tgd.plan_with_defaults(problem, seeds=k, planner=tg.GVIPlanner(**plk), generator=gen, strategy=stk)
+        out = run(robot_name, scene_name, problems, seed, K, ("gvi-1", "gvi-K"), dtype, problem_kw=pk,
+                  strategy=strategy, log=lambda s: None, pairs=pairs, **check_kw)
+        row = {"row": name, "problem": _jsonable(pk), "planner": _jsonable(plk), "strategy": stk,
+               **{m: out["summary"][m] for m in ("gvi-1", "gvi-K")}}
+        table.append(row)
+        log(f"{name:52s} 1 seed {row['gvi-1']['solved']:3d}/{problems}  {K} seeds {row['gvi-K']['solved']:3d}/{problems}  "
+            f"median {row['gvi-K']['wall_median_s']:.2f} s  p90 {row['gvi-K']['wall_p90_s']:.2f} s")
+    return {"robot": robot_name, "scene": scene_name, "problems": problems, "seed": seed, "seeds": K, "rows": table,
+            "machine": machine()}
+
+
+def format_ablation(abl):
+    K, P = abl["seeds"], abl["problems"]
+    lines = [f"| {'variant':52s} | {'1 seed':>7s} | {f'{K} seeds':>8s} | {'median s':>8s} | {'p90 s':>6s} | {'med. clear m':>12s} |",
+             "|" + "-" * 54 + "|" + "-" * 9 + "|" + "-" * 10 + "|" + "-" * 10 + "|" + "-" * 8 + "|" + "-" * 14 + "|"]
+    for r in abl["rows"]:
+        a, b = r["gvi-1"], r["gvi-K"]
+        lines.append(f"| {r['row']:52s} | {a['solved']:3d}/{P:<3d} | {b['solved']:4d}/{P:<3d} | {b['wall_median_s']:8.2f} "
+                     f"| {b['wall_p90_s']:6.2f} | {b['clearance_median']:12.4f} |")
+    return "\n".join(lines)
+
+
 def _jsonable(obj):
     if isinstance(obj, dict):
         return {k: _jsonable(v) for k, v in obj.items()}
@@ -309,6 +375,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--check-points", type=int, default=10, help="interpolated states per segment in the check")
     ap.add_argument("--limit-tol", type=float, default=1e-3, help="tolerated joint-limit violation (rad)")
     ap.add_argument("--json", default=None, help="write the results here (default success_rate_<robot>_<seed>.json)")
+    ap.add_argument("--ablation", action="store_true",
+                    help="instead of the table: GVI-MP success for every lever of the defaults (ablation_rows)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -317,6 +385,17 @@ def main(argv=None) -> dict:
     if bad:
         ap.error(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}")
     log = (lambda *a, **k: None) if args.quiet else (lambda s: print(s, flush=True))
+    if args.ablation:
+        abl = ablation(args.robot, args.scene, args.problems, args.seed, args.seeds, getattr(torch, args.dtype), log=log,
+                       margin=args.margin, line_points=args.line_points, check_points=args.check_points,
+                       limit_tol=args.limit_tol)
+        print(f"\nablation, {args.robot} on {args.scene}: {args.problems} problems (seed {args.seed}), K = {abl['seeds']}")
+        print(format_ablation(abl))
+        path = args.json or f"ablation_{args.robot}_{args.seed}.json"
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(abl, fh, indent=1)
+        print(f"wrote {path}")
+        return abl
     out = run(args.robot, args.scene, args.problems, args.seed, args.seeds, methods,
               getattr(torch, args.dtype), args.margin, args.line_points, args.check_points, args.limit_tol, log=log)
     K = out["settings"]["seeds"]

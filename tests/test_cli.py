@@ -109,10 +109,14 @@ def test_seeds_on_narrow_gap_give_distinct_ranked_solutions(tmp_path):
     summary = json.loads((tmp_path / "gap.json").read_text())
     sols = summary["solutions"]
     assert len(sols) >= 2
-    totals = [s["costs"]["total"] for s in sols]
-    assert totals == sorted(totals)
+    # the default strategy (plan_with_defaults): the plan it hands out first, then the plans that pass
+    # its own check, then the others, each by total objective
+    assert sols[0]["index"] == summary["settings"]["best_index"] and sols[0]["own_check"] == summary["passed"]
+    keys = [(not s["own_check"], s["costs"]["total"]) for s in sols[1:]]
+    assert keys == sorted(keys)
     assert [s["rank"] for s in sols] == list(range(1, len(sols) + 1))
-    assert sorted(i for s in sols for i in s["members"]) == list(range(8))
+    assert summary["batch"] % 8 == 0
+    assert sorted(i for s in sols for i in s["members"]) == list(range(summary["batch"]))
     for s in sols:
         assert set(s["costs"]) >= {"prior", "collision", "entropy", "total"}
         assert s["costs"]["total"] == pytest.approx(s["costs"]["prior"] + s["costs"]["collision"] + s["costs"]["entropy"])
@@ -303,7 +307,7 @@ def test_spheres_then_plan_with_an_outside_urdf(tmp_path, capsys, monkeypatch):
         "planner: {iterations: 4, low_temp_iterations: 2}\n")
     assert cli.main(["plan", "p.yaml", "--out", "arm.npz", "--quiet"]) == 0
     out = flat(capsys.readouterr().out)
-    assert "for robot arm3.urdf: 1 plan of 8 support states, 4 iterations" in out
+    assert "for robot arm3.urdf: 4 plans of 8 support states, 4 iterations" in out   # 4 seeds: the arm default
     r = load_result(tmp_path / "arm.npz")
     assert isinstance(r.problem.robot, tg.URDFRobot) and r.problem.dof == 3
     assert r.problem.sdf.dim == 3
@@ -399,3 +403,174 @@ def test_dataset_subcommand_plans_a_jsonl_file_and_records_a_broken_line(tmp_pat
     from torch_gvimp.distributed import load_results
     res = load_results(out)
     assert len(res) == 2
+
+
+# ------------------------------------------------------------------------------ multi-stage strategy (issue 8)
+def _success_rate_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("success_rate", ROOT / "scripts" / "success_rate.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_wam_desk_without_flags_is_what_the_success_rate_benchmark_measures(monkeypatch):
+    """`torch-gvimp plan --scene wam_desk --start ... --goal ...`: the tuned arm defaults win over the
+    scene's SPEC §5 suggestions, K = default_seeds, and plan_with_defaults with the robot's strategy."""
+    from dataclasses import asdict
+
+    from torch_gvimp import defaults as tgd
+    sr = _success_rate_module()
+    scene = tg.scenes.load("wam_desk")
+    robot = tg.robots.load("wam", **scene.robot_kwargs)
+    (a, b), = sr.sample_problems(robot, scene, 1, seed=0)
+    setup = problem_file.load(None, {"scene": "wam_desk", "start": a.tolist(), "goal": b.tolist()})
+    assert setup.spec["problem"] == tgd.problem_defaults("wam")
+    assert setup.spec["planner"] == {"type": "gvi", **tgd.planner_defaults("wam")}
+    assert setup.planner == tg.GVIPlanner(**tgd.planner_defaults("wam"))
+    assert setup.seeds == tgd.default_seeds("wam") == 4
+    assert setup.strategy == tgd.strategy_defaults("wam") and setup.strategy_name == "defaults"
+    assert setup.spec["strategy"] == {k: v for k, v in asdict(tgd.strategy_defaults("wam")).items() if k != "seeds"}
+    ref = sr.make_problem(robot, scene, a, b, torch.float64)           # the benchmark's problem
+    p = setup.problem
+    for k in ("n_states", "total_time", "qc", "sigma_obs", "epsilon", "boundary_cov", "goal_cov", "interpolation"):
+        assert getattr(p, k) == getattr(ref, k), k
+    assert p.joint_limit_factor.margin == ref.joint_limit_factor.margin == tgd.problem_defaults("wam")["limit_margin"]
+    assert torch.equal(p.start_state, ref.start_state) and torch.equal(p.goal_state, ref.goal_state)
+    # a file and a flag still win over the defaults
+    over = problem_file.load(None, {"scene": "wam_desk", "start": a.tolist(), "goal": b.tolist(),
+                                    "planner.iterations": 5, "problem.n_states": 12})
+    assert over.planner.iterations == 5 and over.problem.n_states == 12
+    # the plan: plan_with_defaults(problem, seeds=4, planner, generator, strategy, init_mean = its own seeds)
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake(problem, **kw):
+        seen.update(kw, problem=problem)
+        raise Stop
+
+    monkeypatch.setattr(tgd, "plan_with_defaults", fake)
+    with pytest.raises(Stop):
+        setup.solve()
+    assert seen["problem"] is setup.problem and seen["planner"] is setup.planner and seen["seeds"] == 4
+    assert seen["strategy"] == tgd.strategy_defaults("wam")
+    assert torch.equal(seen["init_mean"], tgd.initial_seeds(setup.problem, 4, torch.Generator().manual_seed(0)))
+
+
+def test_setup_solve_equals_plan_with_defaults_called_directly():
+    from torch_gvimp import defaults as tgd
+    setup = problem_file.load(None, {"scene": "narrow_gap", "seeds": 2, "planner.iterations": 3})
+    r = setup.solve()
+    ref = tgd.plan_with_defaults(setup.problem, seeds=2, planner=setup.planner, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(r.mean, ref.mean)
+    assert r.settings["best_index"] == ref.settings["best_index"]
+    assert [s["stage"] for s in r.settings["stages"]] == [s["stage"] for s in ref.settings["stages"]]
+    assert r.problem is setup.problem                                  # the problem the spec rebuilds
+
+
+def test_default_cli_plan_runs_plan_with_defaults(tmp_path, capsys, monkeypatch):
+    from torch_gvimp import defaults as tgd
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["plan", "--scene", "narrow_gap", "--iterations", "3", "--out", "d.npz", "--quiet"]) == 0
+    out = flat(capsys.readouterr().out)
+    summary = json.loads((tmp_path / "d.json").read_text())
+    st = summary["settings"]
+    stages = st["stages"]
+    assert stages[0]["stage"] == "plan 0" and stages[0]["iterations"] == 3
+    assert "Stages of torch_gvimp.defaults.plan_with_defaults: plan 0 (3 it" in out
+    assert summary["problem"]["strategy"]["restarts"] == tgd.strategy_defaults("point2d").restarts
+    assert summary["problem"]["seeds"] == 1                              # point robots: 1 seed by default
+    assert summary["best"] == st["best_index"] == summary["solutions"][0]["index"]
+    assert summary["passed"] == st["passed"] == st["own_check"]["passed"][st["best_index"]]
+    assert summary["batch"] == len(st["own_check"]["passed"]) == stages[-1]["rows"][1]
+    assert f"Best plan {st['best_index']}" in out
+    back = load_result(tmp_path / "d.npz")
+    assert back.problem.interpolation == summary["problem"]["problem"].get("interpolation", 0)
+    assert cli.main(["show", "d.npz"]) == 0
+    assert f"Best plan {st['best_index']}" in flat(capsys.readouterr().out)
+
+
+def test_strategy_plain_is_the_single_batched_solve(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.yaml").write_text("scene: narrow_gap\nplanner: {iterations: 3}\nstrategy: {restarts: 0}\n")
+    assert cli.main(["plan", "s.yaml", "--strategy", "plain", "--out", "p.npz", "--quiet"]) == 0   # the flag wins
+    out = flat(capsys.readouterr().out)
+    assert "Stages" not in out and "own check" not in out
+    summary = json.loads((tmp_path / "p.json").read_text())
+    assert summary["problem"]["strategy"] == "plain"
+    assert "stages" not in summary["settings"] and "passed" not in summary
+    assert summary["batch"] == 1 and summary["iterations"] == 3
+    setup = problem_file.load(tmp_path / "s.yaml", {"strategy": "plain"})
+    assert setup.strategy is None and setup.seeds == 1
+    assert torch.equal(load_result(tmp_path / "p.npz").mean, setup.planner.solve(setup.problem).mean)
+    # a URDF arm under plain keeps the old default of one seed
+    assert problem_file.load(None, {"scene": "one_obstacle", "strategy": "plain"}).seeds == 1
+    assert problem_file.load(None, {"scene": "one_obstacle"}).seeds == 4
+
+
+def test_restart_rows_are_labelled_and_saved_results_cope(tmp_path, capsys, monkeypatch):
+    """K·rounds rows: init kinds for the first K, 'restart r' beyond; save, show and plot work."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "r.yaml").write_text("scene: narrow_gap\nplanner: {iterations: 1}\n"
+                                     "strategy: {restarts: 1, polish_iterations: 0, map_rescue: false}\n")
+    assert cli.main(["plan", "r.yaml", "--out", "r.npz", "--plot", "r.png"]) == 0
+    cap = capsys.readouterr()
+    summary = json.loads((tmp_path / "r.json").read_text())
+    assert summary["batch"] == 2 and [s["stage"] for s in summary["settings"]["stages"]] == ["plan 0", "plan 1"]
+    kinds = {i: s["kind"] for s in summary["solutions"] for i in [s["index"]]}
+    members = sorted(i for s in summary["solutions"] for i in s["members"])
+    assert members == [0, 1]
+    assert kinds.get(0, "line") == "line" and kinds.get(1, "restart 1") == "restart 1"
+    assert explore.result_kinds(load_result(tmp_path / "r.npz")) == ["line", "restart 1"]
+    assert "Traceback" not in cap.err and "restart 1 of at most 1 (1 plan)" in cap.err   # the bar names the round
+    # the progress bar through the same plan: it names the restart and never runs past its total
+    setup = problem_file.load(tmp_path / "r.yaml")
+    bar = cli._Progress(setup.planner, setup.seeds, enabled=True, rounds=setup.strategy.restarts + 1)
+    r = setup.solve(callback=bar)
+    plan_its = sum(s["iterations"] for s in r.settings["stages"] if s["stage"].startswith("plan"))
+    assert bar.bar.n == plan_its == 2 and bar.bar.total == 2
+    assert "restart 1 of at most 1" in bar.bar.desc
+    bar.close()
+    assert (tmp_path / "r.png").read_bytes()[:4] == b"\x89PNG"
+    assert cli.main(["show", "r.npz"]) == 0
+    assert f"Best plan {summary['best']}" in flat(capsys.readouterr().out)
+
+
+def test_a_plan_failing_the_own_check_is_reported_as_failed(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "f.yaml").write_text("scene: narrow_gap\nplanner: {iterations: 1}\n"
+                                     "strategy: {restarts: 0, polish_iterations: 0, map_rescue: false}\n")
+    assert cli.main(["plan", "f.yaml", "--json", "f.json", "--quiet"]) == 0
+    out = flat(capsys.readouterr().out)
+    summary = json.loads((tmp_path / "f.json").read_text())
+    assert summary["passed"] is False
+    pen = -summary["settings"]["own_check"]["clearance"][summary["best"]]
+    assert pen > 0
+    assert "FAILED the planner's own collision check" in out
+    assert f"worst penetration {pen:.3g}" in out
+    assert "success yes" not in out and "collision free yes" not in out
+
+
+def test_bad_strategy_exits_2_with_one_line(files, capsys, monkeypatch):
+    monkeypatch.chdir(files)
+    (files / "typo.yaml").write_text("scene: narrow_gap\nstrategy: {restarst: 0}\n")
+    (files / "neg.yaml").write_text("scene: narrow_gap\nstrategy: {restarts: -1}\n")
+    (files / "k.yaml").write_text("scene: narrow_gap\nstrategy: {seeds: 3}\n")
+    (files / "list.yaml").write_text("scene: narrow_gap\nstrategy: [plain]\n")
+    cases = {
+        ("typo.yaml",): ["typo.yaml: strategy: unknown strategy field 'restarst' (did you mean 'restarts'?); known: init,",
+                         "polish_iterations", "map_rescue"],
+        ("neg.yaml",): ["neg.yaml: strategy.restarts: must be an integer >= 0, got -1"],
+        ("k.yaml",): ["k.yaml: strategy.seeds:", "top-level seeds: key (--seeds)"],
+        ("list.yaml",): ["list.yaml: strategy: expected plain, defaults or a mapping of strategy fields"],
+        ("--scene", "narrow_gap", "--strategy", "plian"): ["--strategy: unknown strategy 'plian' (did you mean 'plain'?)"],
+    }
+    for argv, needles in cases.items():
+        assert cli.main(["plan", *argv, "--iterations", "1", "--quiet"]) == 2, argv
+        cap = capsys.readouterr()
+        err = cap.err.strip()
+        assert err.startswith("torch-gvimp: error: ") and "\n" not in err and cap.out == "", err
+        for n in needles:
+            assert n in err, (n, err)

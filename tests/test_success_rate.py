@@ -135,5 +135,6 @@ def test_tiny_benchmark_run_produces_the_table(sr, tmp_path, capsys):
         for key in ("success_rate", "wall_median_s", "wall_p90_s", "clearance_median"):
             assert key in row
     assert len(saved["records"]) == 8 and len(saved["pairs"]) == 2
+    assert out["summary"]["gvi-K"]["solved"] == saved["summary"]["gvi-K"]["solved"]
     for r in saved["records"]:
         assert r["success"] == (r["clearance"] >= 0 and r["in_limits"])  # a failure is never a success

@@ -3,7 +3,7 @@
 Subcommands::
 
     torch-gvimp plan [PROBLEM.yaml] [--robot R] [--scene S] [--start ...] [--goal ...] [settings]
-                     [--seeds K] [--device cpu|cuda] [--dtype float32|float64]
+                     [--seeds K] [--strategy defaults|plain] [--device cpu|cuda] [--dtype float32|float64]
                      [--out result.npz] [--plot plan.png] [--quiet]
     torch-gvimp show RESULT.npz [--plot out.png]
     torch-gvimp robots
@@ -54,7 +54,10 @@ SETTING_FLAGS = [
     ("--quadrature", "planner.quadrature", "GVI: gh<degree> (e.g. gh6), sparse<level> (e.g. sparse2) or sphere3"),
     ("--hessian", "planner.hessian", "GVI: psd (default) or stein"),
     ("--damping", "planner.damping", "GPMP2: initial Levenberg–Marquardt damping"),
-    ("--seeds", "seeds", "K differently initialised plans solved in one batch, ranked and grouped"),
+    ("--seeds", "seeds", "K differently initialised plans solved in one batch, ranked and grouped (default: 4 for "
+                         "URDF arms under the default strategy, else 1)"),
+    ("--strategy", "strategy", "GVI: defaults (the default: torch_gvimp.defaults.plan_with_defaults, K seeds, own "
+                               "dense collision check, polish, restarts, MAP rescue) or plain (one batched solve)"),
     ("--seed", "seed", "random seed of the initial means (default 0)"),
     ("--threshold", "threshold", "trajectory distance under which two plans are the same solution"),
     ("--device", "device", "cpu (default) or cuda"),
@@ -78,7 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Plan from a YAML problem file and/or flags (flags override the file). "
                                    "Without a file, --scene plus (for non-shipped scenes) --robot, --start and "
                                    "--goal are needed; a shipped scene brings its robot, reference start/goal "
-                                   "and suggested settings.")
+                                   "and suggested settings (for 3-D arms the tuned defaults of "
+                                   "torch_gvimp/defaults.py win over them). GVI-MP runs the multi-stage "
+                                   "plan of torch_gvimp.defaults.plan_with_defaults unless --strategy plain.")
     p.add_argument("problem", nargs="?", help="YAML problem file (see docs/problem-format.md)")
     for flag, key, text in SETTING_FLAGS:
         p.add_argument(flag, dest="set:" + key, metavar=flag.lstrip("-").replace("-", "_").upper(), help=text)
@@ -163,19 +168,39 @@ def _overrides(args):
 
 
 class _Progress:
-    """tqdm bar over iterations: best total objective and the temperature phase."""
+    """tqdm bar over iterations: best total objective and the temperature phase.
 
-    def __init__(self, planner, batch, enabled):
+    A multi-stage plan (torch_gvimp.defaults.plan_with_defaults) calls the planner's callback in
+    every planning round (each starts again at iteration 0); the bar then names the restart and
+    grows by that round's iterations. Its polish and MAP-rescue steps run without a callback and are
+    not counted."""
+
+    def __init__(self, planner, batch, enabled, rounds=1):
         self.bar = None
         self.planner = planner
+        self.batch = batch
+        self.rounds = max(1, int(rounds))
+        self.round = 0
+        self.seen = 0
         if enabled:
             from tqdm.auto import tqdm
-            self.bar = tqdm(total=planner.iterations, desc=f"GVI-MP ({batch} plan{'s' * (batch > 1)})", unit="it",
-                            file=sys.stderr, leave=False, dynamic_ncols=True)
+            self.bar = tqdm(total=planner.iterations, desc=self._desc(), unit="it", file=sys.stderr, leave=False,
+                            dynamic_ncols=True)
+
+    def _desc(self):
+        plans = f"{self.batch} plan{'s' * (self.batch > 1)}"
+        if self.round == 0:
+            return f"GVI-MP ({plans})"
+        return f"GVI-MP restart {self.round} of at most {self.rounds - 1} ({plans})"
 
     def __call__(self, it, mean, prec, ev):
         if self.bar is None:
             return
+        if it == 0 and self.seen:                 # a new planning round of a multi-stage plan
+            self.round += 1
+            self.bar.total = self.bar.n + self.planner.iterations
+            self.bar.set_description_str(self._desc(), refresh=False)
+        self.seen += 1
         T = self.planner.temperature_at(it)
         phase = "low" if self.planner.high_temperature is not None and it < self.planner.low_temp_iterations else (
             "high" if self.planner.high_temperature is not None else "fixed")
@@ -209,8 +234,46 @@ def _describe_spec(spec):
     return scene, robot
 
 
+def _own_check_failure(result, b):
+    """What the planner's own check found wrong with plan b (plan_with_defaults results)."""
+    st = result.settings
+    own = st.get("own_check") or {}
+    strat = st.get("strategy") or {}
+    out = []
+    if "clearance" in own and b < len(own["clearance"]):
+        c = float(own["clearance"][b])
+        cell = float(getattr(getattr(result.problem, "sdf", None), "cell_size", 0.0) or 0.0)
+        margin = float(strat.get("check_margin", 0.0)) * cell
+        if c < 0:
+            out.append(f"worst penetration {-c:.3g} (own-check clearance {c:.3g})")
+        elif c < margin:
+            out.append(f"own-check clearance {c:.3g}, under its margin {margin:.3g}")
+        else:
+            out.append(f"own-check clearance {c:.3g}")
+    if "limit_violation" in own and b < len(own["limit_violation"]):
+        v = float(own["limit_violation"][b])
+        if v > float(strat.get("limit_tol", 0.0)):
+            out.append(f"a joint {v:.3g} rad outside its limits")
+    if st.get("boundary_clear") is False:
+        out.append("the start or the goal itself is in collision, so no plan can pass")
+    return "; ".join(out) or "see settings['own_check']"
+
+
+def _stages_text(result):
+    stages = result.settings.get("stages") or []
+    if not stages:
+        return None
+    items = [f"{s['stage']} ({s['iterations']} it, {s['passed']} of {s['rows'][1] - s['rows'][0]} passing)"
+             for s in stages]
+    return "Stages of torch_gvimp.defaults.plan_with_defaults: " + ", ".join(items) + "."
+
+
 def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
-    """One paragraph: what was planned, the best plan's outcome and costs, where files went."""
+    """One paragraph: what was planned, the best plan's outcome and costs, where files went.
+
+    For a multi-stage plan the plan handed out is ``settings["best_index"]`` (solutions[0]); when
+    no plan passed the planner's own check (``settings["passed"]`` False) it is reported as failed
+    with the worst penetration, never as a success."""
     scene, robot = _describe_spec(spec)
     B, N, _ = result.mean.shape
     ptype = (spec or {}).get("planner", {}).get("type", result.settings.get("planner", "gvi"))
@@ -218,21 +281,47 @@ def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
     dev = device or (spec or {}).get("device", "cpu")
     dtype = str(result.mean.dtype).replace("torch.", "")
     best = solutions[0] if solutions else None
+    passed = result.settings.get("passed")
+    stage_list = result.settings.get("stages") or []
+    its = sum(int(s.get("iterations", 0)) for s in stage_list) if stage_list else result.iterations
+    its_text = f"{its} iteration{'s' * (its != 1)}" + (" over all stages" if len(stage_list) > 1 else "")
     parts = [f"{name} planned {scene} for robot {robot}: {B} plan{'s' * (B > 1)} of {N} support states, "
-             f"{result.iterations} iteration{'s' * (result.iterations != 1)} in {result.wall_time:.2f} s on {dev} ({dtype})."]
+             f"{its_text} in {result.wall_time:.2f} s on {dev} ({dtype})."]
+    stages = _stages_text(result)
+    if stages:
+        parts.append(stages)
     if best is not None:
         b = _as_dict(best)
-        text = f"Best plan {b['index']}: collision free {_yes(b['collision_free'])} (strict sphere check, clearance {b['clearance']:.3g})"
+        cp = (result.settings.get("strategy") or {}).get("check_points", 10)
+        if passed is False:
+            n_ok = sum(bool(x) for x in (result.settings.get("own_check") or {}).get("passed", []))
+            why = ("no plan passed it, this is the lowest total objective of the last stage" if n_ok == 0 else
+                   f"{n_ok} other plan{'s' * (n_ok > 1)} passed it, but the strategy's select picked the lowest "
+                   "total objective of the last stage")
+            text = (f"Best plan {b['index']}: FAILED the planner's own collision check (the mean at {cp} GP-interpolated "
+                    f"states per segment against the SDF grid and the joint limits): {why}, with "
+                    f"{_own_check_failure(result, b['index'])}. "
+                    f"The problem's strict sphere check: clearance {b['clearance']:.3g}")
+        else:
+            text = f"Best plan {b['index']}: collision free {_yes(b['collision_free'])} (strict sphere check, clearance {b['clearance']:.3g})"
+            if passed:
+                own = result.settings.get("own_check") or {}
+                c = own.get("clearance", [None] * B)[b["index"]] if b["index"] < len(own.get("clearance", [])) else None
+                text += (f"; it passed the planner's own check ({cp} GP-interpolated states per segment, joint limits"
+                         + (f", clearance {c:.3g}" if c is not None else "") + ")")
         if b.get("centre_clear") is not None:
             drop = b.get("collision_drop")
             ok = bool(b.get("centre_clear")) and drop is not None and drop >= 0.9
+            verdict = (f"criterion met {_yes(ok)}" if passed is False else f"success {_yes(ok or b['collision_free'])}")
             text += (f"; 2-D point-robot criterion (SPEC §4): centre path clear {_yes(b['centre_clear'])}, obstacle "
-                     f"cost at the mean {100 * drop:.0f} % below the straight line, success {_yes(ok or b['collision_free'])}")
+                     f"cost at the mean {100 * drop:.0f} % below the straight line, {verdict}")
         temp = f" at T = {result.temperature:g}" if ptype != "gpmp2" else " (MAP cost; entropy reported apart)"
         parts.append(text + f". Costs{temp}: {_fmt_costs(b['costs'])}.")
         if B > 1:
+            order = ("with the plan handed out first, then the plans that pass the own check, each group by total "
+                     "objective" if passed is not None else "by total objective")
             parts.append(f"{len(solutions)} distinct solution{'s' * (len(solutions) > 1)} "
-                         f"(plans closer than {threshold:.3g} grouped), ranked by total objective.")
+                         f"(plans closer than {threshold:.3g} grouped), ranked {order}.")
     written = [f for f in files if f]
     if written:
         parts.append("Wrote " + ", ".join(written) + ".")
@@ -251,6 +340,8 @@ def _table(solutions):
         extra = ""
         if s.get("centre_clear") is not None:
             extra = f", centre path clear {_yes(s['centre_clear'])}"
+        if s.get("own_check") is not None:
+            extra += f", own check {'passed' if s['own_check'] else 'FAILED'}"
         kind = f", init {s['kind']}" if s.get("kind") else ""
         lines.append(f"  #{s['rank']} plan {s['index']} ({len(s['members'])} plan{'s' * (len(s['members']) > 1)}{kind}): "
                      f"{_fmt_costs(s['costs'])}; collision free {_yes(s['collision_free'])}{extra}")
@@ -295,7 +386,8 @@ def cmd_plan(args) -> int:
         problem_file.on_note = None
     _warn_lines(caught)
     K = setup.seeds
-    bar = _Progress(setup.planner, K, enabled=not args.quiet and setup.planner_type == "gvi")
+    rounds = setup.strategy.restarts + 1 if setup.strategy_name == "defaults" else 1
+    bar = _Progress(setup.planner, K, enabled=not args.quiet and setup.planner_type == "gvi", rounds=rounds)
     if setup.planner_type == "gpmp2" and not args.quiet:
         _say(f"GPMP2: solving {K} plan{'s' * (K > 1)} ...", sys.stderr)
     with warnings.catch_warnings(record=True) as caught:
@@ -305,7 +397,7 @@ def cmd_plan(args) -> int:
         finally:
             bar.close()
     _warn_lines(caught)
-    kinds = explore.init_kinds(K)
+    kinds = explore.result_kinds(result, K, setup.init_kinds())
     threshold = setup.threshold if setup.threshold is not None else explore.default_threshold(setup.problem)
     solutions = explore.rank(result, threshold, kinds)
     files = []
@@ -322,7 +414,7 @@ def cmd_plan(args) -> int:
                          seed=setup.seed)
         files.append(args.plot)
     _say(_summary(result, solutions, setup.spec, files, threshold))
-    if K > 1 and not args.quiet:
+    if result.mean.shape[0] > 1 and not args.quiet:
         _say(_table(solutions))
     return 0
 
@@ -341,7 +433,10 @@ def cmd_show(args) -> int:
     solutions = result.solutions
     if result.problem is not None:
         threshold = (spec or {}).get("threshold") or explore.default_threshold(result.problem)
-        kinds = [s for s in explore.init_kinds(result.mean.shape[0])] if spec and spec.get("seeds") == result.mean.shape[0] else None
+        K = (spec or {}).get("seeds")
+        kinds = None
+        if isinstance(K, int) and 1 <= K <= result.mean.shape[0] and (K == result.mean.shape[0] or result.settings.get("stages")):
+            kinds = explore.result_kinds(result, K)
         solutions = explore.rank(result, threshold, kinds)
     elif args.plot:
         raise ValueError(f"{args.result}: cannot draw it: its problem could not be rebuilt (see the warning above); "

@@ -87,6 +87,7 @@ def _overrides(spec: dict, device: str) -> dict:
         if k in spec:
             over[k] = spec[k]
     over["device"] = spec.get("device", device)
+    over["strategy"] = "plain"         # one batch of many problems: the plain batched solve (seeds default 1)
     for group in ("problem", "settings"):
         sub = spec.get(group, {}) or {}
         if not isinstance(sub, dict):

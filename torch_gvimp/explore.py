@@ -43,8 +43,8 @@ import torch
 from .gvi import bridge_samples
 from .linalg import BlockTridiag
 
-__all__ = ["Solution", "initial_means", "init_kinds", "via_point_means", "sample_bounds", "trajectory_distances",
-           "default_threshold", "rank", "centre_path_clear"]
+__all__ = ["Solution", "initial_means", "init_kinds", "result_kinds", "via_point_means", "sample_bounds",
+           "trajectory_distances", "default_threshold", "rank", "centre_path_clear"]
 
 
 def init_kinds(k: int) -> list[str]:
@@ -54,6 +54,36 @@ def init_kinds(k: int) -> list[str]:
         raise ValueError(f"the number of seeds must be an integer >= 1, got {k!r}")
     n_bridge = (k - 1) // 2
     return ["line"] + ["bridge"] * n_bridge + ["via"] * (k - 1 - n_bridge)
+
+
+def result_kinds(result, seeds: int | None = None, kinds: list | None = None) -> list[str]:
+    """One label per row of a result: the K round-0 seeds get ``kinds`` (default
+    :func:`init_kinds` (K), or line + bridges for a ``plan_with_defaults`` result with
+    ``init="bridge"``); the rows of a :func:`torch_gvimp.defaults.plan_with_defaults` result
+    beyond them come from its later stages, ``restart 1``, ``restart 2``, ... (K fresh seeds per
+    round) and ``map rescue``. K defaults to the rows of stage ``plan 0`` (else all rows)."""
+    B = int(result.mean.shape[0])
+    settings = result.settings if isinstance(getattr(result, "settings", None), dict) else {}
+    stages = settings.get("stages") or []
+    if seeds is None:
+        first = next((st["rows"] for st in stages if st.get("stage") == "plan 0"), None)
+        seeds = int(first[1] - first[0]) if first else B
+    seeds = max(1, min(int(seeds), B))
+    if kinds is None:
+        if (settings.get("strategy") or {}).get("init") == "bridge":
+            kinds = ["line"] + ["bridge"] * (seeds - 1)
+        else:
+            kinds = init_kinds(seeds)
+    out = list(kinds[:seeds]) + ["restart"] * (B - seeds)
+    for st in stages:
+        name, rows = str(st.get("stage", "")), st.get("rows")
+        if not rows or rows[0] < seeds:
+            continue
+        label = "map rescue" if name.startswith("map") else (
+            f"restart {name.split()[-1]}" if name.startswith(("plan", "polish")) else name)
+        for b in range(int(rows[0]), min(int(rows[1]), B)):
+            out[b] = label
+    return out
 
 
 def sample_bounds(problem) -> tuple[torch.Tensor, torch.Tensor]:
@@ -207,7 +237,11 @@ class Solution:
         centre_clear: point robots only: the centre path stays at sdf > 0 (else None).
         collision_drop: point robots only: relative fall of the obstacle cost Σψ at the mean
             from the straight line (1 = gone); None for arms.
-        kind: how the representative was initialised (line / bridge / via), when known.
+        kind: how the representative was initialised (line / bridge / via; restart r or map
+            rescue for the later stages of a multi-stage plan), when known.
+        own_check: whether the representative passed the planner's own dense check
+            (:func:`torch_gvimp.defaults.own_check`), for results of
+            :func:`~torch_gvimp.defaults.plan_with_defaults`; else None.
     """
 
     rank: int
@@ -221,6 +255,7 @@ class Solution:
     collision_drop: float | None = None
     kind: str | None = None
     extra: dict = field(default_factory=dict)
+    own_check: bool | None = None
 
     @property
     def success(self) -> bool:
@@ -246,13 +281,18 @@ def rank(result, threshold: float | None = None, kinds: list | None = None) -> l
 
     Plans are sorted by ``costs["total"]`` (NaN last); each joins the nearest existing group whose
     representative is within ``threshold`` (:func:`trajectory_distances`), else starts a new group.
+    For a result of :func:`torch_gvimp.defaults.plan_with_defaults` (``settings["best_index"]``
+    and ``settings["own_check"]``) the plan it hands out comes first, then the plans that pass
+    its own check, then the others, each by total objective: solution 1 is always
+    ``settings["best_index"]``.
 
     Args:
         result: a PlanResult with B ≥ 1 plans of one problem.
         threshold: grouping distance in configuration units (default :func:`default_threshold`).
-        kinds: optional list of B initialisation kinds (see :func:`init_kinds`) to report.
+        kinds: optional list of B initialisation kinds (see :func:`init_kinds`,
+            :func:`result_kinds`) to report.
     Returns:
-        list of :class:`Solution`, ranked by total cost.
+        list of :class:`Solution`, ranked as above.
     """
     problem = result.problem
     if threshold is None:
@@ -263,6 +303,18 @@ def rank(result, threshold: float | None = None, kinds: list | None = None) -> l
     total = result.costs["total"].detach().double().cpu()
     key = torch.where(torch.isfinite(total), total, torch.full_like(total, math.inf))
     order = torch.argsort(key, stable=True).tolist()
+    B = len(order)
+    settings = result.settings if isinstance(getattr(result, "settings", None), dict) else {}
+    passed = (settings.get("own_check") or {}).get("passed")
+    if passed is not None and len(passed) == B:
+        order = sorted(order, key=lambda b: not passed[b])          # stable: by total within each
+    else:
+        passed = None
+    first = settings.get("best_index")     # with own_check of B plans: the settings belong to these rows
+    if passed is not None and isinstance(first, int) and not isinstance(first, bool) and 0 <= first < B:
+        order = [first] + [b for b in order if b != first]
+    if kinds is not None and len(kinds) != B:
+        raise ValueError(f"kinds has {len(kinds)} labels for {B} plans; give one per plan (see result_kinds)")
     dist = trajectory_distances(mean, problem.dof).cpu()
     groups: list[list[int]] = []
     for b in order:
@@ -295,5 +347,5 @@ def rank(result, threshold: float | None = None, kinds: list | None = None) -> l
             collision_free=bool(clearance[b] >= 0), clearance=float(clearance[b]), converged=bool(converged[b]),
             centre_clear=None if centre is None else bool(centre[b]),
             collision_drop=None if drop is None else float(drop[b]),
-            kind=None if kinds is None else kinds[b]))
+            kind=None if kinds is None else kinds[b], own_check=None if passed is None else bool(passed[b])))
     return out

@@ -175,12 +175,19 @@ def _solutions_json(solutions):
 def _summary(result, spec, solutions, files, version) -> dict:
     problem = result.problem
     costs = {k: [float(x) for x in v.detach().cpu()] for k, v in result.costs.items()}
+    settings = result.settings if isinstance(result.settings, dict) else {}
+    best = settings.get("best_index")          # the plan a multi-stage plan (plan_with_defaults) hands out
+    own = (settings.get("own_check") or {}).get("passed")
+    if (not isinstance(best, int) or isinstance(best, bool) or not 0 <= best < result.mean.shape[0]
+            or own is None or len(own) != result.mean.shape[0]):
+        best = int(torch.argmin(torch.nan_to_num(result.costs["total"].detach().cpu(), nan=math.inf)))
     out = {"torch_gvimp_version": version, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
            "files": files, "batch": result.mean.shape[0], "n_states": result.mean.shape[1],
            "state_dim": result.mean.shape[2], "iterations": result.iterations, "wall_time_s": result.wall_time,
-           "final_temperature": result.temperature, "best": int(torch.argmin(torch.nan_to_num(
-               result.costs["total"].detach().cpu(), nan=math.inf))), "costs": costs,
+           "final_temperature": result.temperature, "best": best, "costs": costs,
            "converged": [bool(x) for x in result.converged.cpu()]}
+    if "passed" in settings:
+        out["passed"] = bool(settings["passed"])
     if problem is not None:
         out["collision_free"] = [bool(x) for x in result.collision_free.cpu()]
         out["clearance"] = [float(x) for x in result.clearance.cpu()]

@@ -9,12 +9,20 @@ The format is documented in ``docs/problem-format.md``. In short::
     problem: {n_states: 15, total_time: 2.5, sigma_obs: 0.0055, epsilon: 0.6}
     planner: {type: gvi, iterations: 15, temperature: 10, high_temperature: 100}
     seeds: 8
+    strategy: plain                # or a mapping of defaults.Strategy fields; default: the defaults
 
-Settings are layered, later layers win: library defaults < defaults for the robot kind (3-D URDF
-arms, planar arms) < a shipped scene's suggested settings < the problem file < ``overrides``
-(the command-line flags). Every value is checked before anything is built; a bad one raises a
-ValueError (FileNotFoundError for a missing file) whose one-line message names the setting, where
-it came from and how to fix it.
+Settings are layered, later layers win: library defaults < defaults for the robot kind (planar
+arms) < a shipped scene's suggested settings < the problem file < ``overrides`` (the command-line
+flags); for URDF arms in 3-D the tuned defaults of :mod:`torch_gvimp.defaults` win over a shipped
+scene's suggestions (library < scene < arm defaults < file < overrides). Every value is checked
+before anything is built; a bad one raises a ValueError (FileNotFoundError for a missing file)
+whose one-line message names the setting, where it came from and how to fix it.
+
+A GVI-MP plan runs :func:`torch_gvimp.defaults.plan_with_defaults` (K seeds, the planner's own
+dense check, polish, restarts, MAP rescue, selection of the lowest V that passes the check) unless
+``strategy: plain`` asks for the single batched ``GVIPlanner.solve``. Without ``seeds:``, URDF
+arms plan :func:`torch_gvimp.defaults.default_seeds` seeds (4) under the default strategy; point
+robots, ``strategy: plain`` and GPMP2 plan 1.
 
 Example:
     >>> from torch_gvimp import problem_file
@@ -37,12 +45,12 @@ import torch
 import yaml
 
 __all__ = ["PlanSetup", "SceneData", "load", "read", "from_spec", "build_robot", "build_scene",
-           "MESH_SUFFIXES", "TOP_KEYS", "PROBLEM_KEYS", "GVI_KEYS", "GPMP2_KEYS"]
+           "MESH_SUFFIXES", "TOP_KEYS", "PROBLEM_KEYS", "GVI_KEYS", "GPMP2_KEYS", "STRATEGY_KEYS"]
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf", ".dae")
 SCENE_SUFFIXES = (".yaml", ".yml")
 TOP_KEYS = ("robot", "scene", "start", "goal", "pair", "problem", "planner", "seeds", "seed", "threshold",
-            "dtype", "device")
+            "strategy", "dtype", "device")
 MAX_GRID_NODES = 64_000_000
 #: called with a one-line note before slow steps (sphere fitting, large grids); the CLI prints it
 on_note = None
@@ -183,6 +191,88 @@ GPMP2_KEYS = {
     "max_damping": (_positive, "; upper bound on λ, e.g. max_damping: 1.0e8"),
     "tol": (_nonneg, "; relative cost decrease that stops an element, e.g. tol: 1.0e-8"),
 }
+
+
+def _choice(options, hint):
+    def check(v, label):
+        text = str(v).strip().lower() if isinstance(v, str) else v
+        if text not in options:
+            _fail(label, f"must be {' or '.join(repr(o) for o in options)}, got {v!r}{hint}")
+        return text
+    return check
+
+
+def _flag(v, label):
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, str) and v.strip().lower() in ("true", "yes", "on", "false", "no", "off"):
+        return v.strip().lower() in ("true", "yes", "on")
+    _fail(label, f"expected true or false, got {v!r}")
+
+
+def _count(what, example, hi=MAX_ITERATIONS):
+    return lambda v, l: _at_most(_integer(v, l, 0, f"; {what}, e.g. {example}"), hi, l)
+
+
+# the fields of torch_gvimp.defaults.Strategy a problem file may set under strategy: (seeds is the
+# top-level seeds: key); a field missing here (added to Strategy later) is passed on unchecked
+STRATEGY_KEYS = {
+    "init": _choice(("mixed", "bridge"), "; mixed (line, GP-bridge and via-point seeds) or bridge (line and GP-bridge seeds)"),
+    "seed_std": lambda v, l: _nonneg(v, l, "; scale of the GP-bridge perturbations, e.g. seed_std: 1.0"),
+    "check_points": _count("GP-interpolated states per segment of the own check", "check_points: 10", 1000),
+    "check_margin": lambda v, l: _nonneg(v, l, "; clearance the own check asks for, in SDF cells, e.g. check_margin: 0.25"),
+    "limit_tol": lambda v, l: _nonneg(v, l, "; joint-limit violation (rad) the own check tolerates, e.g. limit_tol: 0.001"),
+    "polish_iterations": _count("steps of the polish (0: none)", "polish_iterations: 6"),
+    "polish_interpolation": _count("GP-interpolated collision states per segment while polishing", "polish_interpolation: 3", 1000),
+    "restarts": _count("further rounds of fresh seeds while none passes (0: none)", "restarts: 3", 1000),
+    "map_rescue": _flag,
+    "map_temperature": lambda v, l: _positive(v, l, "; temperature of the MAP-initialised GVI steps, e.g. map_temperature: 1.0"),
+    "map_iterations": _count("GVI steps of the MAP rescue", "map_iterations: 10"),
+    "select": _choice(("checked", "total"), "; checked (lowest V among plans passing the own check) or total (lowest V)"),
+    "keep_inside_limits": _flag,
+}
+STRATEGY_NAMES = ("defaults", "plain")
+
+
+def _strategy_fields():
+    from dataclasses import fields
+
+    from .defaults import Strategy
+    return [f.name for f in fields(Strategy) if f.name != "seeds"]
+
+
+def _parse_strategy(value, label, robot):
+    """A strategy entry → None (``plain``: one batched solve) or a :class:`~torch_gvimp.defaults.Strategy`
+    (``defaults``, or a mapping of Strategy fields over the robot's :func:`~torch_gvimp.defaults.strategy_defaults`)."""
+    from dataclasses import replace
+
+    from . import defaults
+    base = defaults.strategy_defaults(robot)
+    if value is None:
+        return base
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text == "plain":
+            return None
+        if text in ("defaults", "default"):
+            return base
+        _fail(label, f"unknown strategy {value!r}{_suggest(text, STRATEGY_NAMES)}; use plain (one batched solve), "
+                     "defaults (torch_gvimp.defaults.plan_with_defaults) or a mapping of its fields, e.g. "
+                     "strategy: {restarts: 0}")
+    if not isinstance(value, dict):
+        _fail(label, f"expected plain, defaults or a mapping of strategy fields (e.g. {{restarts: 0, "
+                     f"polish_iterations: 0}}), got {value!r}")
+    known = _strategy_fields()
+    kw = {}
+    for k, v in value.items():
+        where = f"{label}.{k}"
+        if k == "seeds":
+            _fail(where, "the number of seeds is the top-level seeds: key (--seeds); move it there")
+        if k not in known:
+            _fail(label, f"unknown strategy field {k!r}{_suggest(k, known)}; known: {', '.join(known)}")
+        check = STRATEGY_KEYS.get(k)
+        kw[k] = check(v, where) if check is not None else v
+    return replace(base, **kw)
 
 
 def _check_setting(table, key, value, label):
@@ -708,9 +798,10 @@ def build_scene(spec: dict, label: str = "scene", extra_points=(), dim_hint=None
 # defaults by robot kind
 # ---------------------------------------------------------------------------------------------
 
-#: settings for URDF arms in 3-D (those of the wam_desk scene, SPEC §5) and for planar arms (those of
-#: one_obstacle with N = 30 and σ_obs = 0.002: stiffer obstacles, which kept the examples' planar arm
-#: and one_obstacle collision free where σ_obs = 0.01 left the example 4–8 cm inside a box)
+#: settings for planar arms (those of one_obstacle with N = 30 and σ_obs = 0.002: stiffer obstacles,
+#: which kept the examples' planar arm and one_obstacle collision free where σ_obs = 0.01 left the
+#: example 4–8 cm inside a box); ARM3D_DEFAULTS (the wam_desk scene's SPEC §5 settings) is kept for
+#: reference only: 3-D arms take torch_gvimp.defaults' tuned settings (see _kind_defaults)
 ARM3D_DEFAULTS = dict(problem=dict(n_states=25, total_time=4.0, qc=0.8, sigma_obs=2e-4, epsilon=0.15),
                       planner=dict(temperature=10.0, high_temperature=100.0, low_temp_iterations=20, iterations=30,
                                    step_size=0.35, backtracks=10, init_precision=20.0, quadrature="sphere3"))
@@ -720,14 +811,27 @@ ARM2D_DEFAULTS = dict(problem=dict(n_states=30, total_time=8.0, qc=1.0, sigma_ob
 
 
 def _kind_defaults(robot):
+    """{"problem", "planner", "over_scene"}: the robot kind's settings and whether they win over a
+    shipped scene's suggestions (3-D arms: the tuned settings of torch_gvimp/defaults.py, chosen by
+    scripts/success_rate.py, so that the CLI plans what that benchmark measures)."""
     from .robots import PointRobot
     if isinstance(robot, PointRobot):
-        return {"problem": {}, "planner": {}}
+        return {"problem": {}, "planner": {}, "over_scene": False}
     if robot.workspace_dim == 3:
-        # 3-D arms: the settings chosen by scripts/success_rate.py (torch_gvimp/defaults.py)
         from . import defaults
-        return {"problem": defaults.problem_defaults(robot), "planner": defaults.planner_defaults(robot)}
-    return ARM2D_DEFAULTS
+        return {"problem": defaults.problem_defaults(robot), "planner": defaults.planner_defaults(robot),
+                "over_scene": True}
+    return dict(ARM2D_DEFAULTS, over_scene=False)
+
+
+def _default_seeds(robot, ptype, strategy) -> int:
+    """K when seeds: is not given: defaults.default_seeds for URDF arms planned by GVI-MP with a
+    multi-stage strategy; 1 for point robots, ``strategy: plain`` and GPMP2."""
+    from .robots import PointRobot
+    if ptype != "gvi" or strategy is None or isinstance(robot, PointRobot):
+        return 1
+    from . import defaults
+    return defaults.default_seeds(robot)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -746,7 +850,7 @@ def read(path) -> tuple[dict, dict, str]:
     """Parse a problem file into flat settings: (values, labels, base folder).
 
     values maps keys ``robot``, ``scene``, ``start``, ``goal``, ``pair``, ``seeds``, ``seed``,
-    ``threshold``, ``dtype``, ``device``, ``problem.<name>``, ``planner.<name>`` to raw values;
+    ``threshold``, ``strategy``, ``dtype``, ``device``, ``problem.<name>``, ``planner.<name>`` to raw values;
     labels maps the same keys to ``"<file>: <key>"`` for messages."""
     path = Path(os.path.expanduser(str(path)))
     if path.is_dir():
@@ -795,12 +899,15 @@ class PlanSetup:
 
     Attributes:
         problem: the Problem; planner: a GVIPlanner or GPMP2; robot; scene: :class:`SceneData`.
-        seeds: K plans solved together; seed: RNG seed of the initial means; threshold:
+        seeds: K plans per batch; seed: RNG seed of the initial means; threshold:
             grouping distance for :func:`torch_gvimp.explore.rank` (None: its default).
         spec: JSON-serialisable description (absolute paths, resolved grid) that rebuilds this
             setup with :func:`from_spec`; stored in saved results.
         warnings: messages about a start or goal in collision (also issued with
             ``warnings.warn`` by :func:`load`; the plan proceeds).
+        strategy: the :class:`~torch_gvimp.defaults.Strategy` of a GVI-MP plan
+            (:func:`~torch_gvimp.defaults.plan_with_defaults`, ``strategy.seeds`` = K), or None for
+            one batched ``solve`` (``strategy: plain``, and GPMP2).
     """
 
     problem: object
@@ -814,29 +921,68 @@ class PlanSetup:
     dtype: torch.dtype = torch.float64
     device: torch.device = torch.device("cpu")
     warnings: list = field(default_factory=list)
+    strategy: object = None
 
     @property
     def planner_type(self) -> str:
         return self.spec["planner"]["type"]
 
-    def initial_means(self) -> torch.Tensor | None:
-        """(K, N, D) initial means of :func:`torch_gvimp.explore.initial_means` (None for K = 1:
-        the straight line)."""
+    @property
+    def strategy_name(self) -> str:
+        """"defaults" (multi-stage :func:`~torch_gvimp.defaults.plan_with_defaults`) or "plain"."""
+        return "plain" if self.strategy is None or self.planner_type != "gvi" else "defaults"
+
+    def generator(self) -> torch.Generator:
+        """A fresh CPU generator seeded with ``seed`` (the initial means, then any restarts)."""
+        return torch.Generator().manual_seed(self.seed)
+
+    def initial_means(self, generator: torch.Generator | None = None) -> torch.Tensor | None:
+        """(K, N, D) initial means of round 0: with a strategy
+        :func:`torch_gvimp.defaults.initial_seeds` (what plan_with_defaults draws itself), else
+        :func:`torch_gvimp.explore.initial_means` (None for K = 1: the straight line)."""
+        gen = self.generator() if generator is None else generator
+        if self.strategy is not None and self.planner_type == "gvi":
+            from .defaults import initial_seeds
+            return initial_seeds(self.problem, self.seeds, gen, self.strategy)
         if self.seeds == 1:
             return None
         from .explore import initial_means
-        gen = torch.Generator().manual_seed(self.seed)
         return initial_means(self.problem, self.seeds, gen)
 
+    def init_kinds(self) -> list[str]:
+        """How each of the K round-0 seeds is initialised (line / bridge / via)."""
+        from .explore import init_kinds
+        if self.strategy is not None and self.planner_type == "gvi" and self.strategy.init == "bridge":
+            return ["line"] + ["bridge"] * (self.seeds - 1)
+        return init_kinds(self.seeds)
+
     def solve(self, callback=None):
-        """Solve: returns the PlanResult, with the description in ``settings["spec"]``."""
-        init = self.initial_means()
-        if self.planner_type == "gvi":
-            if callback is not None:
-                self.planner.callback = callback
+        """Solve: returns the PlanResult, with the description in ``settings["spec"]``.
+
+        GVI-MP with a strategy runs :func:`torch_gvimp.defaults.plan_with_defaults` (its
+        ``settings`` carry ``best_index``, ``passed``, ``own_check`` and ``stages``; ``mean`` has
+        K rows per round that ran); otherwise one batched ``solve``. ``callback`` is the GVI
+        planner's per-iteration callback (called in every planning round). The result's
+        ``problem`` is this setup's problem (the one ``spec`` rebuilds), also after a polish on
+        the GP-interpolated problem."""
+        gen = self.generator()
+        init = self.initial_means(gen)
+        if self.planner_type != "gvi":
             result = self.planner.solve(self.problem, init_mean=init)
         else:
-            result = self.planner.solve(self.problem, init_mean=init)
+            old = self.planner.callback
+            if callback is not None:
+                self.planner.callback = callback
+            try:
+                if self.strategy is None:
+                    result = self.planner.solve(self.problem, init_mean=init)
+                else:
+                    from .defaults import plan_with_defaults
+                    result = plan_with_defaults(self.problem, seeds=self.seeds, planner=self.planner, generator=gen,
+                                                strategy=self.strategy, init_mean=init)
+                    result.problem = self.problem
+            finally:
+                self.planner.callback = old
         result.settings = dict(result.settings, spec=copy.deepcopy(self.spec))
         return result
 
@@ -894,7 +1040,9 @@ def load(path=None, overrides: dict | None = None, labels: dict | None = None, *
             or a shipped scene).
         overrides: flat settings that win over the file: ``robot``, ``robot.<option>``, ``scene``,
             ``start``, ``goal``, ``pair``, ``problem.<name>``, ``planner.<name>`` (``planner.type``:
-            gvi or gpmp2), ``seeds``, ``seed``, ``threshold``, ``dtype``, ``device``.
+            gvi or gpmp2), ``seeds``, ``seed``, ``threshold``, ``strategy`` (``plain``,
+            ``defaults`` or a mapping of :class:`~torch_gvimp.defaults.Strategy` fields),
+            ``dtype``, ``device``.
         labels: how to name each override in messages (e.g. ``{"problem.sigma_obs": "--sigma-obs"}``).
         dtype, device: shortcuts for the overrides of the same name.
         base_dir: folder for relative paths in overrides (default: the current folder).
@@ -1031,12 +1179,19 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
         _fail(sc_l, f"{what} is {scene.sdf.dim}-D but robot {rname!r} has its collision spheres in "
                     f"{robot.workspace_dim}-D: {fix}")
 
-    # Problem settings
+    # Problem settings: kind defaults and a shipped scene's suggestions in the kind's order
     kind = _kind_defaults(robot)
-    p_kw, p_lab = dict(kind["problem"]), {k: f"default problem.{k}" for k in kind["problem"]}
-    if sugg is not None:
-        p_kw.update(sugg["problem"])
-        p_lab.update({k: f"scene {s_spec['name']!r} problem.{k}" for k in sugg["problem"]})
+    scene_name = s_spec.get("name")
+
+    def layers(group):
+        out = [(kind[group], "default")]
+        if sugg is not None:
+            out.append((sugg[group], f"scene {scene_name!r}"))
+        return out[::-1] if kind["over_scene"] else out
+    p_kw, p_lab = {}, {}
+    for settings, origin in layers("problem"):
+        p_kw.update(settings)
+        p_lab.update({k: f"{origin} problem.{k}" for k in settings})
     for src, slabels in ((values, labs), (over, olabels)):
         for k, v in src.items():
             if k.startswith("problem."):
@@ -1054,11 +1209,9 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
     table = GVI_KEYS if ptype == "gvi" else GPMP2_KEYS
     pl_kw, pl_lab = {}, {}
     if ptype == "gvi":
-        pl_kw.update(kind["planner"])
-        pl_lab.update({k: f"default planner.{k}" for k in kind["planner"]})
-        if sugg is not None:
-            pl_kw.update(sugg["planner"])
-            pl_lab.update({k: f"scene {s_spec['name']!r} planner.{k}" for k in sugg["planner"]})
+        for settings, origin in layers("planner"):
+            pl_kw.update(settings)
+            pl_lab.update({k: f"{origin} planner.{k}" for k in settings})
     for src, slabels in ((values, labs), (over, olabels)):
         for k, v in src.items():
             if k.startswith("planner.") and k != "planner.type":
@@ -1071,8 +1224,14 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
                 pl_kw[name], pl_lab[name] = v, slabels[k]
     pl_kw = {k: _check_setting(table, k, v, pl_lab[k]) for k, v in pl_kw.items()}
 
-    sd_v, sd_l, _ = _pick("seeds", values, labs, over, olabels, 1)
+    sg_v, sg_l, has_sg = _pick("strategy", values, labs, over, olabels)
+    strategy = _parse_strategy(sg_v, sg_l, robot)          # checked under gpmp2 too, but only GVI-MP uses it
+    if ptype != "gvi":
+        strategy = None
+    sd_v, sd_l, _ = _pick("seeds", values, labs, over, olabels, _default_seeds(robot, ptype, strategy))
     seeds = _at_most(_integer(sd_v, sd_l, 1, "; the number of differently initialised plans, e.g. seeds: 8"), MAX_SEEDS, sd_l)
+    if strategy is not None:
+        strategy.seeds = seeds
     rs_v, rs_l, _ = _pick("seed", values, labs, over, olabels, 0)
     seed = _integer(rs_v, rs_l, 0, "; the random seed of the initial means, e.g. seed: 0")
     th_v, th_l, has_th = _pick("threshold", values, labs, over, olabels)
@@ -1093,9 +1252,19 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
 
     spec = {"robot": _jsonable(r_spec), "scene": _jsonable(scene.spec), "start": start, "goal": goal,
             "problem": _jsonable(p_kw), "planner": {"type": ptype, **_jsonable(pl_kw)}, "seeds": seeds, "seed": seed,
-            "threshold": threshold, "dtype": str(dtype).replace("torch.", ""), "device": str(device)}
+            "threshold": threshold, "strategy": _strategy_spec(strategy), "dtype": str(dtype).replace("torch.", ""),
+            "device": str(device)}
     return PlanSetup(problem, planner, robot, scene, seeds, seed, threshold, spec, dtype, device,
-                     _boundary_warnings(problem, rname))
+                     _boundary_warnings(problem, rname), strategy)
+
+
+def _strategy_spec(strategy):
+    """The spec's strategy entry: "plain", or every Strategy field but seeds (so a stored result
+    rebuilds with the strategy it ran, whatever the defaults are later)."""
+    if strategy is None:
+        return "plain"
+    from dataclasses import asdict
+    return {k: v for k, v in asdict(strategy).items() if k != "seeds"}
 
 
 def _boundary_warnings(problem, rname) -> list[str]:
@@ -1134,6 +1303,13 @@ def from_spec(spec: dict, *, sdf=None, device="cpu") -> PlanSetup:
             "device": device, "planner.type": spec.get("planner", {}).get("type", "gvi")}
     if spec.get("threshold") is not None:
         over["threshold"] = spec["threshold"]
+    # results stored before the strategy key were planned with one batched solve; fields a later
+    # Strategy no longer has are dropped (the stored result is rebuilt, not re-planned)
+    st = spec.get("strategy", "plain")
+    if isinstance(st, dict):
+        known = _strategy_fields()
+        st = {k: v for k, v in st.items() if k in known}
+    over["strategy"] = st
     for k, v in spec.get("problem", {}).items():
         over[f"problem.{k}"] = v
     for k, v in spec.get("planner", {}).items():
