@@ -499,3 +499,30 @@ def test_docstring_examples_run():
     for module in (grid_module, builders_module):
         result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
         assert result.failed == 0 and result.attempted > 0
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("shape", [(7, 9, 11), (13, 8), (2, 2, 2)])
+def test_compiled_cpu_lookup_equals_the_torch_lookup(shape, dtype):
+    """sdf.fastcpu (numba, used without an autograd graph on the CPU) gives the torch lookup's
+    values: inside, outside (clamped), on the last node and for NaN points."""
+    from torch_gvimp.sdf import fastcpu
+    if not fastcpu.available():
+        pytest.skip("numba not installed: the torch lookup is the only path")
+    g = torch.Generator().manual_seed(0)
+    d = len(shape)
+    grid = SDFGrid(torch.randn(shape, generator=g, dtype=torch.float64), origin=[-1.0] * d, cell_size=0.3)
+    pts = (torch.rand(4000, d, generator=g, dtype=torch.float64) * 6 - 3).to(dtype)
+    pts[0] = float("nan")
+    pts[1] = torch.tensor([-1.0 + 0.3 * (n - 1) for n in shape], dtype=dtype)       # the last node exactly
+    fast = grid(pts)
+    _, _, _, t, corner = grid._prepare(pts)                                          # the torch path
+    ref = grid._lerp(corner, t)
+    assert torch.equal(torch.isnan(fast), torch.isnan(ref)) and bool(torch.isnan(fast[0]))
+    ok = ~torch.isnan(ref)
+    tol = 1e-12 if dtype == torch.float64 else 1e-5
+    assert torch.allclose(fast[ok], ref[ok], atol=tol, rtol=0)
+    with torch.enable_grad():                                                        # a graph: torch path
+        p = pts[2:].clone().requires_grad_(True)
+        v = grid(p)
+        assert v.requires_grad and torch.allclose(v.detach(), fast[2:], atol=tol, rtol=0)

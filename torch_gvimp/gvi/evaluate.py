@@ -120,20 +120,21 @@ def _factor_moments(problem, factor, mean, cov_diag, cov_lower, rule, want_momen
     mask = taps.mask.to(mean.dtype)                                         # (S, J)
     B, S, J, r = zm.shape
     P = xi.shape[0]
+    xiT = xi.T.contiguous()                                                 # (r, P)
+    xixi = (xi[:, :, None] * xi[:, None, :]).reshape(P, r * r)              # (P, r²) ξ ξᵀ per node
     # chunk over segments so that B·s·J·P nodes per call stay below chunk_nodes
     per_seg = max(B * J * P, 1)
     step = max(1, min(S, chunk_nodes // per_seg))
     es, exis, exixis = [], [], []
     for s0 in range(0, S, step):
         sl = slice(s0, s0 + step)
-        nodes = zm[:, sl, :, None, :] + torch.einsum("bsjrt,pt->bsjpr", L[:, sl], xi)   # (B, s, J, P, r)
+        nodes = zm[:, sl, :, None, :] + (L[:, sl] @ xiT).mT                            # (B, s, J, P, r)
         psi = factor.psi(nodes) * mask[sl, :, None]                                     # (B, s, J, P)
         wpsi = psi * w
         es.append(wpsi.sum(-1))
         if want_moments:
-            exi = wpsi @ xi                                                              # (B, s, J, r)
-            exis.append(exi)
-            exixis.append(torch.einsum("bsjp,pr,pt->bsjrt", wpsi, xi, xi))
+            exis.append(wpsi @ xi)                                                       # (B, s, J, r)
+            exixis.append((wpsi @ xixi).unflatten(-1, (r, r)))                           # (B, s, J, r, r)
     e = torch.cat(es, 1)
     if not want_moments:
         return e, None

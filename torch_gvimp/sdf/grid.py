@@ -13,7 +13,7 @@ import tempfile
 import numpy as np
 import torch
 
-from . import builders
+from . import builders, fastcpu
 
 __all__ = ["SDFGrid"]
 
@@ -225,8 +225,20 @@ class SDFGrid:
         Returns:
             (...,) interpolated signed distances.
         """
+        if (fastcpu.available() and isinstance(points, torch.Tensor) and points.is_floating_point()
+                and points.dim() > 0 and points.shape[-1] == self.dim and fastcpu.usable(points, self._values)
+                and min(self.shape) >= 2):
+            flat = self._tables(points.dtype, points.device)[0]
+            lead = points.shape[:-1]
+            out = fastcpu.lookup(flat, self.shape, self._origin_list(), self._cell_size, points.reshape(-1, self.dim))
+            return out.reshape(lead)
         lead, _, _, t, corner = self._prepare(points)
         return self._lerp(corner, t).reshape(lead)
+
+    def _origin_list(self):
+        if getattr(self, "_origin_py", None) is None:
+            self._origin_py = [float(v) for v in self._origin]
+        return self._origin_py
 
     def value_and_grad(self, points):
         """Signed distance and its analytic gradient w.r.t. the points.
