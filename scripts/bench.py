@@ -39,7 +39,11 @@ def machine():
                     break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores, {torch.get_num_threads()} torch threads, torch {torch.__version__}"
+    from torch_gvimp.linalg import fastcpu
+    kernels = "numba CPU kernels on" if fastcpu.available() else "numba CPU kernels off"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"{cpu}, {os.cpu_count()} cores, {torch.get_num_threads()} torch threads, torch {torch.__version__}, "
+            f"{kernels}, load average {load:.1f} at start")
 
 
 def timed(fn, repeats):
@@ -71,8 +75,9 @@ def planner(rule, **kw):
     return tg.GVIPlanner(quadrature=rule, **cfg)
 
 
-def share_outside_fk_sdf(problem, pl):
-    """Fraction of one solve's time not spent in sphere_centers or the SDF lookup."""
+def share_outside_fk_sdf(problem, pl, seeds=1):
+    """Fraction of one solve's time (``seeds`` plans in one call) not spent in sphere_centers or
+    the SDF lookup."""
     robot, sdf = problem.robot, problem.sdf
     spent = [0.0]
     orig_fk, orig_sdf = robot.sphere_centers, sdf.__class__.__call__
@@ -92,10 +97,10 @@ def share_outside_fk_sdf(problem, pl):
     robot.sphere_centers = fk
     sdf.__class__.__call__ = look
     try:
-        pl.solve(problem)
+        pl.solve(problem, seeds=seeds)
         spent[0] = 0.0
         t0 = time.perf_counter()
-        pl.solve(problem)
+        pl.solve(problem, seeds=seeds)
         total = time.perf_counter() - t0
     finally:
         del robot.sphere_centers
@@ -142,6 +147,10 @@ def main():
     if args.memory_case:
         memory_case(args.memory_case)
         return
+    from torch_gvimp.linalg import fastcpu as _lf
+    from torch_gvimp.sdf import fastcpu as _sf
+    _lf.warm_up()                 # numba kernels loaded (or compiled once per machine) before any timing
+    _sf.warm_up()
     reps = 1 if args.quick else args.repeats
     rows = []
 
@@ -178,7 +187,9 @@ def main():
     add(f"{K} WAM seeds (N=25) in one call", f"{t_batch:.2f} s vs {t_single:.2f} s for {K} single calls = "
         f"{t_single / t_batch:.1f}× throughput", "≥ 10×")
     share, tot = share_outside_fk_sdf(wam_problem(25), planner(sparse))
-    add("share of a WAM solve outside FK + SDF", f"{share * 100:.0f} %", "≤ 30 %")
+    add("share of a WAM solve outside FK + SDF", f"{share * 100:.0f} %", "≤ 30 %", f"one seed, {tot:.2f} s")
+    share, tot = share_outside_fk_sdf(wam_problem(25), planner(sparse), seeds=K)
+    add(f"share of a {K}-seed WAM solve outside FK + SDF", f"{share * 100:.0f} %", "≤ 30 %", f"{tot:.2f} s")
     if not args.quick:
         for case in ("wam750", "wam100x64"):
             m = run_memory(case)

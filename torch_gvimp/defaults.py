@@ -22,11 +22,14 @@ Robots come in three kinds (:func:`robot_kind`): ``"point"`` (a :class:`~torch_g
 3. if no seed passes: a short polish of the batch with GP-interpolated collision factors (they
    see obstacles between support states), then the check again;
 4. if still none passes: up to ``restarts`` more rounds of K fresh seeds (steps 1–3);
-5. the plan handed out (``settings["best_index"]``) is the lowest total objective V among the
+5. if still none passes (``map_rescue``): a Laplace-initialised stage: the MAP of the same factor
+   graph by Gauss–Newton/Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2`'s solver) from round
+   0's seeds, then GVI steps from μ = MAP, Λ = its Gauss–Newton Hessian / T;
+6. the plan handed out (``settings["best_index"]``) is the lowest total objective V among the
    seeds that pass the own check (the paper's risk measure, restricted to plans the planner itself
    finds collision free), else the lowest V of the last stage, reported as failed.
 
-Steps 3–4 run only when needed, so a typical plan costs one batched solve. The own check uses only
+Steps 3–5 run only when needed, so a typical plan costs one batched solve. The own check uses only
 what the planner has (its SDF grid, the robot's limits), never the boxes a benchmark checks with.
 """
 from __future__ import annotations

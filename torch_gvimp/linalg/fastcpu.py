@@ -17,21 +17,33 @@ Shapes: B batch, N blocks, D block size, K right-hand sides.
 """
 from __future__ import annotations
 
+import importlib.util
 import os
 
 import numpy as np
 import torch
 
-__all__ = ["available", "usable", "factor", "logdet", "solve", "solve_upper", "selected_inverse"]
+__all__ = ["available", "usable", "factor", "logdet", "solve", "solve_upper", "selected_inverse", "warm_up"]
 
-try:                                                   # pragma: no cover - depends on the environment
-    if os.environ.get("TORCH_GVIMP_NO_NUMBA"):
-        raise ImportError("disabled by TORCH_GVIMP_NO_NUMBA")
-    import numba
-    from numba import njit
-    _NUMBA = True
-except ImportError:                                    # pragma: no cover
-    numba, njit, _NUMBA = None, None, False
+# numba itself is imported on first use (linalg/_kernels.py), not here: it costs ~0.7 s
+_NUMBA = not os.environ.get("TORCH_GVIMP_NO_NUMBA") and importlib.util.find_spec("numba") is not None
+
+
+def _k():
+    from . import _kernels
+    return _kernels
+
+
+def warm_up() -> None:
+    """Import numba and load (or, the first time on a machine, compile and cache) every kernel for
+    float32 and float64 on tiny inputs, e.g. before timing a first plan."""
+    if not _NUMBA:
+        return
+    for dt in (torch.float32, torch.float64):
+        eye = torch.eye(2, dtype=dt).expand(1, 2, 2, 2).contiguous()
+        Ld, Linv, C, ok = factor(eye, torch.zeros(1, 1, 2, 2, dtype=dt))
+        solve(Linv, C, torch.ones(1, 2, 2, 1, dtype=dt))
+        selected_inverse(Linv, C)
 
 
 def available() -> bool:
@@ -51,170 +63,6 @@ def usable(*tensors: torch.Tensor) -> bool:
     return True
 
 
-if _NUMBA:
-    # reassociation lets the short dot products below vectorise; NaN/inf semantics are kept
-    # (the positive-definiteness test relies on them)
-    _jit = njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-
-    @_jit
-    def _chol_inv(A, L, Li):
-        """L = chol(A) (lower) and Li = L⁻¹ of one D × D block, in place. Returns False when A is
-        not positive definite (L and Li are then set to the identity)."""
-        D = A.shape[0]
-        for j in range(D):
-            s = A[j, j]
-            for k in range(j):
-                s -= L[j, k] * L[j, k]
-            if not (s > 0.0):
-                for a in range(D):
-                    for b in range(D):
-                        L[a, b] = 1.0 if a == b else 0.0
-                        Li[a, b] = 1.0 if a == b else 0.0
-                return False
-            d = np.sqrt(s)
-            L[j, j] = d
-            for i in range(j + 1, D):
-                t = A[i, j]
-                for k in range(j):
-                    t -= L[i, k] * L[j, k]
-                L[i, j] = t / d
-            for i in range(j):
-                L[i, j] = 0.0
-        # inverse of the lower-triangular L, column by column
-        for j in range(D):
-            for i in range(j):
-                Li[i, j] = 0.0
-            Li[j, j] = 1.0 / L[j, j]
-            for i in range(j + 1, D):
-                t = 0.0
-                for k in range(j, i):
-                    t -= L[i, k] * Li[k, j]
-                Li[i, j] = t / L[i, i]
-        return True
-
-    @_jit
-    def _factor_kernel(diag, lower, Ld, Linv, C, ok):
-        B, N, D = diag.shape[0], diag.shape[1], diag.shape[2]
-        A = np.empty((D, D), dtype=diag.dtype)
-        for b in range(B):
-            good = True
-            for i in range(N):
-                for r in range(D):
-                    for c in range(D):
-                        A[r, c] = diag[b, i, r, c]
-                if i > 0:                              # A −= C_{i−1} C_{i−1}ᵀ
-                    for r in range(D):
-                        for c in range(r + 1):
-                            t = 0.0
-                            for k in range(D):
-                                t += C[b, i - 1, r, k] * C[b, i - 1, c, k]
-                            A[r, c] -= t
-                # symmetrise from the lower triangle (the kernel reads only the lower part)
-                for r in range(D):
-                    for c in range(r + 1, D):
-                        A[r, c] = A[c, r]
-                if not _chol_inv(A, Ld[b, i], Linv[b, i]):
-                    good = False
-                if i + 1 < N:                          # C_i = Λ[i+1, i] L_i⁻ᵀ
-                    for r in range(D):
-                        for c in range(D):
-                            t = 0.0
-                            for k in range(c + 1):
-                                t += lower[b, i, r, k] * Linv[b, i, c, k]
-                            C[b, i, r, c] = t
-            ok[b] = good
-
-    @_jit
-    def _solve_kernel(Linv, C, rhs, out, lower_only, upper_only):
-        """out = L⁻ᵀ L⁻¹ rhs (or only L⁻¹ rhs / only L⁻ᵀ rhs); rhs, out (B, N, D, K)."""
-        B, N, D, K = rhs.shape[0], rhs.shape[1], rhs.shape[2], rhs.shape[3]
-        y = np.empty((N, D, K), dtype=rhs.dtype)
-        t = np.empty((D, K), dtype=rhs.dtype)
-        for b in range(B):
-            if upper_only:
-                for i in range(N):
-                    for r in range(D):
-                        for q in range(K):
-                            y[i, r, q] = rhs[b, i, r, q]
-            else:                                      # forward: y_i = L_i⁻¹ (b_i − C_{i−1} y_{i−1})
-                for i in range(N):
-                    for r in range(D):
-                        for q in range(K):
-                            s = rhs[b, i, r, q]
-                            if i > 0:
-                                for k in range(D):
-                                    s -= C[b, i - 1, r, k] * y[i - 1, k, q]
-                            t[r, q] = s
-                    for r in range(D):
-                        for q in range(K):
-                            s = 0.0
-                            for k in range(r + 1):
-                                s += Linv[b, i, r, k] * t[k, q]
-                            y[i, r, q] = s
-            if lower_only:
-                for i in range(N):
-                    for r in range(D):
-                        for q in range(K):
-                            out[b, i, r, q] = y[i, r, q]
-                continue
-            # backward: x_i = L_i⁻ᵀ (y_i − C_iᵀ x_{i+1})
-            for i in range(N - 1, -1, -1):
-                for r in range(D):
-                    for q in range(K):
-                        s = y[i, r, q]
-                        if i + 1 < N:
-                            for k in range(D):
-                                s -= C[b, i, k, r] * out[b, i + 1, k, q]
-                        t[r, q] = s
-                for r in range(D):
-                    for q in range(K):
-                        s = 0.0
-                        for k in range(r, D):
-                            s += Linv[b, i, k, r] * t[k, q]
-                        out[b, i, r, q] = s
-
-    @_jit
-    def _selinv_kernel(Linv, C, Sd, Sl):
-        """Σ[i,i] and Σ[i+1,i] of Σ = Λ⁻¹ by the backward recursion
-        Σ[i+1,i] = −Σ[i+1,i+1] G_i, Σ[i,i] = L_i⁻ᵀ L_i⁻¹ + G_iᵀ Σ[i+1,i+1] G_i, G_i = C_i L_i⁻¹.
-        Every inner loop is a dot product over contiguous rows (transposed copies LT, GT, MT)."""
-        B, N, D = Linv.shape[0], Linv.shape[1], Linv.shape[2]
-        LT = np.empty((D, D), dtype=Linv.dtype)
-        GT = np.empty((D, D), dtype=Linv.dtype)
-        MT = np.empty((D, D), dtype=Linv.dtype)
-        for b in range(B):
-            for i in range(N - 1, -1, -1):
-                for r in range(D):
-                    for c in range(D):
-                        LT[r, c] = Linv[b, i, c, r]
-                if i < N - 1:
-                    for c in range(D):                 # GT[c, r] = G[r, c] = Σ_k C[r, k] Linv[k, c]
-                        for r in range(D):
-                            s = 0.0
-                            for k in range(D):
-                                s += LT[c, k] * C[b, i, r, k]
-                            GT[c, r] = s
-                    for c in range(D):                 # MT[c, k] = (Σ[i+1,i+1] G)[k, c]
-                        for k in range(D):
-                            s = 0.0
-                            for j in range(D):
-                                s += GT[c, j] * Sd[b, i + 1, k, j]
-                            MT[c, k] = s
-                    for r in range(D):
-                        for c in range(D):
-                            Sl[b, i, r, c] = -MT[c, r]
-                for r in range(D):                     # Σ[i,i] = LᵀL⁻¹ (+ Gᵀ M)
-                    for c in range(r + 1):
-                        s = 0.0
-                        for k in range(D):
-                            s += LT[r, k] * LT[c, k]
-                        if i < N - 1:
-                            for k in range(D):
-                                s += GT[r, k] * MT[c, k]
-                        Sd[b, i, r, c] = s
-                        Sd[b, i, c, r] = s
-
-
 def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
@@ -231,7 +79,7 @@ def factor(diag: torch.Tensor, lower: torch.Tensor):
     ok = torch.empty(B, dtype=torch.bool)
     low = lower if N > 1 else diag.new_zeros(B, 1, D, D)
     Cn = C.numpy() if N > 1 else np.zeros((B, 1, D, D), dtype=_np(diag).dtype)
-    _factor_kernel(_np(diag), _np(low), Ld.numpy(), Linv.numpy(), Cn, ok.numpy())
+    _k()._factor_kernel(_np(diag), _np(low), Ld.numpy(), Linv.numpy(), Cn, ok.numpy())
     return Ld, Linv, C, ok
 
 
@@ -241,7 +89,7 @@ def solve(Linv: torch.Tensor, C: torch.Tensor, b: torch.Tensor, part: str = "bot
     rhs = b.to(Linv.dtype)
     out = torch.empty(rhs.shape, dtype=Linv.dtype)
     Cn = _np(C) if N > 1 else np.zeros((B, 1, D, D), dtype=_np(Linv).dtype)
-    _solve_kernel(_np(Linv), Cn, _np(rhs), out.numpy(), part == "lower", part == "upper")
+    _k()._solve_kernel(_np(Linv), Cn, _np(rhs), out.numpy(), part == "lower", part == "upper")
     return out
 
 
@@ -257,7 +105,7 @@ def selected_inverse(Linv: torch.Tensor, C: torch.Tensor):
     Sl = torch.empty((B, max(N - 1, 0), D, D), dtype=Linv.dtype)
     Cn = _np(C) if N > 1 else np.zeros((B, 1, D, D), dtype=_np(Linv).dtype)
     Sln = Sl.numpy() if N > 1 else np.zeros((B, 1, D, D), dtype=Cn.dtype)
-    _selinv_kernel(_np(Linv), Cn, Sd.numpy(), Sln)
+    _k()._selinv_kernel(_np(Linv), Cn, Sd.numpy(), Sln)
     return Sd, Sl
 
 
