@@ -74,8 +74,11 @@ class Taps:
         top = torch.cat([cov_diag[:, :-1], cov_lower.mT], -1)                 # [Σii, Σi,i+1]
         bot = torch.cat([cov_lower, cov_diag[:, 1:]], -1)                      # [Σi+1,i, Σi+1,i+1]
         pair_cov = torch.cat([top, bot], -2)                                   # (B, N−1, 2D, 2D)
-        zm = torch.einsum("jre,bie->bijr", M, pair_mean)
-        zc = torch.einsum("jre,bief,jsf->bijrs", M, pair_cov, M)
+        J, r, E = M.shape
+        B, S = pair_mean.shape[:2]
+        zm = (pair_mean @ M.reshape(J * r, E).T).reshape(B, S, J, r)
+        # M_j Σ_pair M_jᵀ for every tap j: matrix products (a 3-operand einsum plans its path per call)
+        zc = (M @ pair_cov.unsqueeze(2)) @ M.mT                                # (B, N−1, J, r, r)
         return zm, 0.5 * (zc + zc.mT)
 
     def scatter(self, g_z: torch.Tensor, H_z: torch.Tensor, rows: int):
@@ -85,8 +88,10 @@ class Taps:
         Returns g (B, N, D) and block-tridiagonal (diag (B, N, D, D), lower (B, N−1, D, D))."""
         M = self.maps[:, :rows]
         D = M.shape[-1] // 2
-        gp = torch.einsum("jre,bijr->bie", M, g_z)                             # (B, N−1, 2D)
-        Hp = torch.einsum("jre,bijrs,jsf->bief", M, H_z, M)                   # (B, N−1, 2D, 2D)
+        J, r, E = M.shape
+        B, S = g_z.shape[:2]
+        gp = g_z.reshape(B, S, J * r) @ M.reshape(J * r, E)                    # (B, N−1, 2D)
+        Hp = (M.mT @ H_z @ M).sum(2)                                           # (B, N−1, 2D, 2D)
         B, Nm1 = gp.shape[:2]
         g = gp.new_zeros(B, Nm1 + 1, D)
         g[:, :-1] += gp[..., :D]
