@@ -228,3 +228,25 @@ def test_compiled_cpu_kernels_equal_the_torch_recursions_and_dense(N, D, dtype):
     for i in range(N - 1):
         assert torch.allclose(Sl[good, i].double(), S[:, (i + 1) * D:(i + 2) * D, i * D:(i + 1) * D], **tol)
     assert Sl.shape == (3, N - 1, D, D)
+
+
+def test_a_numba_failure_falls_back_to_the_torch_recursions_with_one_warning(monkeypatch):
+    """If the compiled kernels cannot be loaded, the first use warns once and every later
+    factorisation runs the torch recursions with the same numbers."""
+    from torch_gvimp.linalg import fastcpu
+    A = random_spd(2, 6, 3)
+    expected = torch.linalg.cholesky(A.to_dense())
+
+    def broken():
+        raise RuntimeError("no LLVM here")
+    monkeypatch.setattr(fastcpu, "_NUMBA", True)
+    monkeypatch.setattr(fastcpu, "_checked", False)
+    monkeypatch.setattr(fastcpu, "warm_up", broken)
+    with pytest.warns(RuntimeWarning, match="numba CPU kernels could not be loaded"):
+        f = A.factor()
+    from torch_gvimp.linalg import BlockCholesky
+    assert isinstance(f, BlockCholesky) and f.linv is None          # the torch recursion ran
+    assert not fastcpu.usable(A.diag)
+    # its diagonal blocks are the dense Cholesky factor's
+    for i in range(6):
+        assert torch.allclose(f.diag[:, i], expected[:, 3 * i:3 * i + 3, 3 * i:3 * i + 3], atol=1e-12)

@@ -52,7 +52,9 @@ def available() -> bool:
 
 
 def usable(*tensors: torch.Tensor) -> bool:
-    """True when the compiled kernels may stand in for the torch recursions on these tensors."""
+    """True when the compiled kernels may stand in for the torch recursions on these tensors
+    (and they loaded: the first call loads them all, and if numba fails there, warns once and
+    leaves the torch recursions in charge)."""
     if not _NUMBA:
         return False
     for t in tensors:
@@ -60,7 +62,24 @@ def usable(*tensors: torch.Tensor) -> bool:
             return False
         if t.requires_grad and torch.is_grad_enabled():
             return False
-    return True
+    return _ready()
+
+
+_checked = False
+
+
+def _ready() -> bool:
+    global _NUMBA, _checked
+    if not _checked:
+        _checked = True
+        try:
+            warm_up()
+        except Exception as err:                      # pragma: no cover - a broken numba install
+            _NUMBA = False
+            import warnings
+            warnings.warn(f"torch_gvimp: the numba CPU kernels could not be loaded ({err!r}); using the torch "
+                          "recursions (set TORCH_GVIMP_NO_NUMBA=1 to silence this)", RuntimeWarning, stacklevel=3)
+    return _NUMBA
 
 
 def _np(t: torch.Tensor) -> np.ndarray:

@@ -12,7 +12,24 @@ import torch
 
 from ..linalg.fastcpu import available, usable
 
-__all__ = ["available", "usable", "lookup", "warm_up"]
+__all__ = ["available", "usable", "lookup", "warm_up", "ready"]
+
+_state = {"checked": False, "ok": False}
+
+
+def ready() -> bool:
+    """True once the lookup kernels loaded (the first call loads them; if that fails, it warns once
+    and the torch lookup stays in charge)."""
+    if not _state["checked"]:
+        _state["checked"] = True
+        try:
+            warm_up()
+            _state["ok"] = True
+        except Exception as err:                      # pragma: no cover - a broken numba install
+            import warnings
+            warnings.warn(f"torch_gvimp: the numba SDF kernels could not be loaded ({err!r}); using the torch "
+                          "lookup", RuntimeWarning, stacklevel=3)
+    return _state["ok"]
 
 
 def _k():
@@ -27,6 +44,7 @@ def warm_up() -> None:
     for dt in (torch.float32, torch.float64):
         for d in (2, 3):
             lookup(torch.zeros(2 ** d, dtype=dt), (2,) * d, [0.0] * d, 1.0, torch.zeros(1, d, dtype=dt))
+
 
 def lookup(flat: torch.Tensor, shape, origin, cell_size: float, points: torch.Tensor) -> torch.Tensor:
     """Multilinear values at points (M, d) of the grid with C-order values ``flat`` (same dtype as

@@ -227,7 +227,7 @@ class SDFGrid:
         """
         if (fastcpu.available() and isinstance(points, torch.Tensor) and points.is_floating_point()
                 and points.dim() > 0 and points.shape[-1] == self.dim and fastcpu.usable(points, self._values)
-                and min(self.shape) >= 2):
+                and min(self.shape) >= 2 and fastcpu.ready()):
             flat = self._tables(points.dtype, points.device)[0]
             lead = points.shape[:-1]
             out = fastcpu.lookup(flat, self.shape, self._origin_list(), self._cell_size, points.reshape(-1, self.dim))
