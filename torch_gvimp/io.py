@@ -124,21 +124,24 @@ def _np(t):
     return t.detach().cpu().numpy()
 
 
-def _json_safe(obj):
-    """JSON-compatible copy: tensors/arrays to lists, non-finite floats to None."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (torch.Tensor, np.ndarray)):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return _json_safe(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, (str, int, float, bool)) or obj is None:
-        return obj
-    return repr(obj)
+def _json_safe(obj, nonfinite=lambda x: None):
+    """JSON-compatible copy: tensors/arrays to lists, non-finite floats through ``nonfinite``
+    (default None), anything else unknown to its repr."""
+    def conv(o):
+        if isinstance(o, dict):
+            return {str(k): conv(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [conv(v) for v in o]
+        if isinstance(o, (torch.Tensor, np.ndarray)):
+            return conv(o.tolist())
+        if isinstance(o, (np.floating, np.integer, np.bool_)):
+            return conv(o.item())
+        if isinstance(o, float) and not math.isfinite(o):
+            return nonfinite(o)
+        if isinstance(o, (str, int, float, bool)) or o is None:
+            return o
+        return repr(o)
+    return conv(obj)
 
 
 def describe_problem(problem) -> dict:
@@ -272,22 +275,8 @@ def save_result(result, path, *, solutions=None, summary: bool | str = True, spe
 
 
 def _json_meta(meta):
-    """meta must round-trip exactly: floats as JSON numbers (repr is exact), the rest made safe."""
-    def conv(o):
-        if isinstance(o, dict):
-            return {str(k): conv(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [conv(v) for v in o]
-        if isinstance(o, (torch.Tensor, np.ndarray)):
-            return conv(o.tolist())
-        if isinstance(o, (np.floating, np.integer, np.bool_)):
-            return o.item()
-        if isinstance(o, float) and not math.isfinite(o):
-            return {"__float__": repr(o)}
-        if isinstance(o, (str, int, float, bool)) or o is None:
-            return o
-        return repr(o)
-    return conv(meta)
+    """meta must round-trip exactly: floats as JSON numbers (repr is exact), non-finite ones tagged."""
+    return _json_safe(meta, nonfinite=lambda x: {"__float__": repr(x)})
 
 
 def _unjson(o):
