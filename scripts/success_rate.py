@@ -145,6 +145,26 @@ def check_plans(robot, boxes, mean: torch.Tensor, total_time: float, *, points: 
             "success": free & inside}
 
 
+def self_judge(robot):
+    """The self-collision pairs the verdict checks whatever the planner was told: the robot's
+    computed (or SRDF) pairs at ε = 0 (None for a robot without them)."""
+    from torch_gvimp.factors import SelfCollisionFactor
+    from torch_gvimp.robots.self_pairs import pairs_for, supports_self_collision
+    if not supports_self_collision(robot) or robot.workspace_dim != 3:
+        return None
+    pairs = pairs_for(robot)
+    return SelfCollisionFactor(robot, pairs, 0.0, 1.0) if len(pairs) else None
+
+
+def self_clearance(judge, mean: torch.Tensor, total_time: float, points: int = 10) -> torch.Tensor:
+    """(B,) smallest sphere-pair clearance of the judged pairs over the interior dense states
+    (+inf without pairs); reported apart from the obstacle verdict, not part of ``success``."""
+    if judge is None:
+        return torch.full(mean.shape[:1], math.inf, dtype=torch.float64)
+    x = dense_states(mean, total_time, points)[:, 1:-1]
+    return judge.clearance(x[..., : judge.rows]).amin(-1)
+
+
 # ---------------------------------------------------------------------------------------------
 # planners
 # ---------------------------------------------------------------------------------------------
@@ -210,6 +230,7 @@ def summarise(records):
             "cpu_median_s": statistics.median(cpus) if cpus else float("nan"), "cpu_p90_s": percentile(cpus, 90),
             "plans_median": statistics.median(r["plans"] for r in records) if records else 0,
             "clearance_median": statistics.median(clears) if clears else float("nan"),
+            "self_collision_free": sum(r.get("self_clearance", math.inf) >= 0 for r in records),
             "worst_penetration": max([max(0.0, -c) for c in clears] or [0.0])}
 
 
@@ -255,6 +276,7 @@ def run(robot_name="wam", scene_name="wam_desk", problems=100, seed=0, seeds=Non
     K = tgd.default_seeds(robot) if seeds is None else int(seeds)
     if pairs is None:
         pairs = sample_problems(robot, scene, problems, seed, margin=margin, line_points=line_points)
+    judge_self = self_judge(robot)
     records = []
     t_all = time.perf_counter()
     for i, (start, goal) in enumerate(pairs):
@@ -268,6 +290,7 @@ def run(robot_name="wam", scene_name="wam_desk", problems=100, seed=0, seeds=Non
             else:
                 mean, wall, cpu, own, res = run_gpmp2(problem, k, gen_seed, gpmp2)
             v = check_plans(robot, scene.boxes, mean, problem.total_time, points=check_points, limit_tol=limit_tol)
+            v["self_clearance"] = self_clearance(judge_self, mean, problem.total_time, check_points)
             rec = {"problem": i, "method": m, "seeds": k, "wall_s": wall, "cpu_s": cpu, "own_collision_free": own,
                    "plans": int(res.mean.shape[0]), "iterations": int(res.iterations),
                    **{key: (bool(t[0]) if t.dtype == torch.bool else float(t[0])) for key, t in v.items()}}
@@ -379,6 +402,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--ablation", action="store_true",
                     help="instead of the table: GVI-MP success for every lever of the defaults (ablation_rows)")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--self-collision", default="auto", choices=("auto", "on", "off"),
+                    help="the planner's self-collision factor (Problem(self_collision=...)); the verdict always "
+                         "reports self clearance apart")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
@@ -397,12 +423,18 @@ def main(argv=None) -> dict:
             json.dump(abl, fh, indent=1)
         print(f"wrote {path}")
         return abl
+    problem_kw = None
+    if args.self_collision != "auto":
+        problem_kw = dict(tgd.problem_defaults(args.robot), self_collision=args.self_collision == "on")
     out = run(args.robot, args.scene, args.problems, args.seed, args.seeds, methods,
-              getattr(torch, args.dtype), args.margin, args.line_points, args.check_points, args.limit_tol, log=log)
+              getattr(torch, args.dtype), args.margin, args.line_points, args.check_points, args.limit_tol, log=log,
+              problem_kw=problem_kw)
     K = out["settings"]["seeds"]
     print(f"\n{args.robot} on {args.scene}: {out['settings']['problems']} problems (seed {args.seed}), K = {K}, "
           f"{args.dtype}, {torch.get_num_threads()} thread(s), load average {out['settings']['machine']['load_average_1min']:.1f}")
     print(format_table(out["summary"], K))
+    print("self-collision free (judged pairs, interior states): "
+          + ", ".join(f"{m} {row['self_collision_free']}/{row['problems']}" for m, row in out["summary"].items()))
     path = args.json or f"success_rate_{args.robot}_{args.seed}.json"
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(out, fh, indent=1)

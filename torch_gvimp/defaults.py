@@ -45,7 +45,7 @@ from .gvi import GVIPlanner, PlanResult
 
 __all__ = ["robot_kind", "problem_defaults", "planner_defaults", "gpmp2_defaults", "default_seeds",
            "strategy_defaults", "Strategy", "plan_with_defaults", "initial_seeds", "seed_means", "inside_limits",
-           "own_check", "dense_states", "with_interpolation"]
+           "own_check", "own_self_clearance", "dense_states", "with_interpolation"]
 
 
 @dataclass
@@ -172,8 +172,9 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
 
     clearance is the smallest sdf(c_j) − r_j over every sphere of the interior support states and
     of ``points`` GP-interpolated states per segment; a mean passes when clearance ≥
-    ``margin_cells`` × the grid's cell size and no joint leaves its limits by more than
-    ``limit_tol``."""
+    ``margin_cells`` × the grid's cell size, no joint leaves its limits by more than
+    ``limit_tol`` and, with self-collision on, no checked sphere pair overlaps at those states
+    (:func:`own_self_clearance`, reported apart in ``plan_with_defaults``' settings)."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
@@ -184,7 +185,18 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
             lo, hi = (torch.as_tensor(t).to(q) for t in limits)
             viol = torch.maximum(lo - q, q - hi).clamp_min(0).flatten(1).amax(-1)
     margin = margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
-    return clear, viol, (clear >= margin) & (viol <= limit_tol)
+    return clear, viol, (clear >= margin) & (viol <= limit_tol) & (own_self_clearance(problem, mean, points) >= 0)
+
+
+def own_self_clearance(problem, mean: torch.Tensor, points: int = 10) -> torch.Tensor:
+    """(B,) smallest sphere-pair clearance ‖c_i − c_j‖ − r_i − r_j of the problem's self-collision
+    pairs over the states :func:`own_check` looks at (+inf when self-collision is off)."""
+    factor = getattr(problem, "self_collision", None)
+    if factor is None:
+        return torch.full(mean.shape[:1], float("inf"), dtype=mean.dtype, device=mean.device)
+    with torch.no_grad():
+        q = dense_states(problem, mean, points)[:, 1:-1, : problem.dof]
+        return factor.clearance(q).amin(-1)
 
 
 def with_interpolation(problem, k: int):
@@ -294,6 +306,8 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     with torch.no_grad():
         ends = torch.cat([problem.start_state, problem.goal_state])[:, : problem.dof]
         boundary_clear = bool((problem.obstacle.clearance(ends) >= 0).all())
+        if getattr(problem, "self_collision", None) is not None:
+            boundary_clear = boundary_clear and bool((problem.self_collision.clearance(ends) >= 0).all())
     rounds_allowed = st.restarts + 1 if boundary_clear else 1
     for rnd in range(rounds_allowed):
         if rnd == 0:
@@ -330,7 +344,8 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     out.settings = dict(last.settings, best_index=best, passed=passed, stages=stages, strategy=asdict(st),
                         boundary_clear=boundary_clear,
                         own_check={"clearance": cat[0].tolist(), "limit_violation": cat[1].tolist(),
-                                   "passed": cat[2].tolist()})
+                                   "passed": cat[2].tolist(),
+                                   "self_clearance": own_self_clearance(problem, out.mean, st.check_points).tolist()})
     return out
 
 

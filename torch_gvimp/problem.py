@@ -9,10 +9,13 @@ import warnings
 
 import torch
 
-from .factors import (BoundaryFactor, GPPriorFactor, JointLimitFactor, ObstacleFactor, StateFactor, Taps,
-                      VelocityLimitFactor)
+from .factors import (BoundaryFactor, GPPriorFactor, JointLimitFactor, ObstacleFactor, SelfCollisionFactor, StateFactor,
+                      Taps, VelocityLimitFactor)
 
-__all__ = ["Problem"]
+__all__ = ["Problem", "DEFAULT_EPSILON_SELF"]
+
+#: default ε_self (m) of the self-collision factor (see Problem's docstring)
+DEFAULT_EPSILON_SELF = 0.03
 
 
 def _is_tensor_like(x):
@@ -53,6 +56,18 @@ class Problem:
         limit_margin, limit_sigma: margin inside the limits and σ of the joint-limit factor.
         velocity_limit: None (default) or a max |q̇| (scalar or (n,)) for a velocity-limit factor.
         extra_factors: further :class:`~torch_gvimp.factors.StateFactor` objects.
+        self_collision: "auto" (default: on for a URDF arm in 3-D with spheres on more than one link,
+            off for point robots and planar arms), True or False. The factor
+            (:class:`~torch_gvimp.factors.SelfCollisionFactor`) hinges the sphere pairs of links that
+            can touch, ½ Σ max(0, ε_self + r_i + r_j − ‖c_i − c_j‖)² / σ_self, at the same taps as
+            the obstacle factor; its cost part is "self_collision".
+        sigma_self: σ_self > 0 (default: ``sigma_obs``, the same stiffness per metre of
+            penetration as the obstacle factor, whose balance with the GP prior the defaults tuned).
+        epsilon_self: ε_self ≥ 0 (default :data:`DEFAULT_EPSILON_SELF` = 0.03 m: sphere-to-sphere
+            distances are exact, unlike the SDF grid's, so the obstacle ε would only over-constrain).
+        srdf: an SRDF whose ``disable_collisions`` say which link pairs to skip (default: the SRDF
+            beside the robot's sphere file, else computed once, see
+            :mod:`torch_gvimp.robots.self_pairs`); ``self_pairs`` may give the (P, 2) sphere pairs instead.
         dtype, device: default from ``start`` when it is a floating tensor, else float64 / CPU.
 
     Example:
@@ -67,7 +82,8 @@ class Problem:
                  sigma_obs=0.0035, epsilon=0.7, boundary_cov=1e-4, *, goal_cov=None, interpolation: int = 0,
                  extra_factors=(), joint_limits="auto", limit_margin: float = 0.0, limit_sigma: float = 1e-6,
                  velocity_limit=None, velocity_sigma: float = 1e-3, dtype=None, device=None,
-                 warn_collisions: bool = True):
+                 warn_collisions: bool = True, self_collision="auto", sigma_self=None, epsilon_self=None,
+                 srdf=None, self_pairs=None):
         if dtype is None:
             dtype = start.dtype if _is_tensor_like(start) and start.is_floating_point() else torch.float64
         if device is None:
@@ -78,6 +94,8 @@ class Problem:
         _check_positive("total_time", total_time, "give the trajectory duration in seconds, e.g. total_time=2.5")
         _check_positive("qc", qc, "qc scales the GP prior's noise (Qc = qc·I), e.g. qc=0.8")
         _check_positive("sigma_obs", sigma_obs, "sigma_obs is the obstacle factor's variance, e.g. sigma_obs=0.0035")
+        if sigma_self is not None:
+            _check_positive("sigma_self", sigma_self, "sigma_self is the self-collision factor's variance, e.g. sigma_self=2e-4")
         _check_positive("boundary_cov", boundary_cov, "boundary_cov is the start/goal covariance scale, e.g. 1e-4")
         if goal_cov is not None:
             _check_positive("goal_cov", goal_cov, "goal_cov is the goal covariance scale, e.g. 1e-4")
@@ -129,7 +147,10 @@ class Problem:
         for f in extra:
             if not isinstance(f, StateFactor):
                 raise ValueError(f"extra factor {f!r} is not a StateFactor: subclass torch_gvimp.factors.StateFactor")
-        self.state_factors = [self.obstacle] + extra
+        self.self_collision = self._self_collision_factor(self_collision, sigma_self, epsilon_self, srdf, self_pairs)
+        self.sigma_self = None if self.self_collision is None else self.self_collision.sigma_self
+        self.epsilon_self = None if self.self_collision is None else self.self_collision.epsilon
+        self.state_factors = [self.obstacle] + ([self.self_collision] if self.self_collision is not None else []) + extra
         if warn_collisions:
             self._warn_boundary_collisions()
 
@@ -166,6 +187,26 @@ class Problem:
             raise ValueError(f"joint_limits must be two ({self.dof},) tensors, got {tuple(lo.shape)} and {tuple(hi.shape)}")
         return lo, hi
 
+    def _self_collision_factor(self, mode, sigma_self, epsilon_self, srdf, pairs):
+        from .robots import self_pairs as sp
+        if mode not in ("auto", True, False):
+            raise ValueError(f"self_collision must be 'auto', True or False, got {mode!r}")
+        supported = sp.supports_self_collision(self.robot)
+        if mode is False or (mode == "auto" and not (supported and self.robot.workspace_dim == 3)):
+            return None
+        if pairs is None:
+            if not supported:
+                raise ValueError(f"self_collision=True needs a robot with spheres on several links of a URDF; "
+                                 f"{type(self.robot).__name__} has none: use self_collision=False")
+            pairs = sp.pairs_for(self.robot, srdf)
+        elif srdf is not None:
+            raise ValueError("give srdf= or self_pairs=, not both")
+        if len(pairs) == 0:
+            return None
+        sigma = self.sigma_obs if sigma_self is None else sigma_self
+        eps = DEFAULT_EPSILON_SELF if epsilon_self is None else epsilon_self
+        return SelfCollisionFactor(self.robot, pairs, eps, sigma)
+
     def _check_limits(self):
         limits = getattr(self.robot, "joint_limits", None)
         if limits is None:
@@ -189,6 +230,11 @@ class Problem:
                 if (c < 0).any():
                     warnings.warn(f"the {name} configuration is in collision (sphere clearance {c.min().item():.4g}); "
                                   "planning anyway", stacklevel=3)
+                if self.self_collision is not None:
+                    c = self.self_collision.clearance(s[:, : self.dof])
+                    if (c < 0).any():
+                        warnings.warn(f"the {name} configuration collides with itself (sphere-pair clearance "
+                                      f"{c.min().item():.4g}); planning anyway", stacklevel=3)
 
     # ------------------------------------------------------------------ public
     @property
@@ -286,10 +332,26 @@ class Problem:
         c = torch.where(mask, c, torch.full_like(c, math.inf))
         return c.flatten(1).amin(-1)
 
+    def self_clearance(self, x: torch.Tensor, include_support_only: bool = False) -> torch.Tensor:
+        """Smallest sphere-pair clearance ‖c_i − c_j‖ − r_i − r_j of the checked pairs over all
+        interior support states and interpolated taps of trajectories x (B, N, D) → (B,);
+        negative: the robot collides with itself; +inf without a self-collision factor."""
+        if self.self_collision is None:
+            return torch.full(x.shape[:1], math.inf, dtype=x.dtype, device=x.device)
+        z = self.taps.states(x)[..., : self.dof]
+        c = self.self_collision.clearance(z)                      # (B, N−1, J)
+        mask = self.taps.mask
+        if include_support_only:
+            mask = mask.clone()
+            mask[:, 1:] = False
+        c = torch.where(mask, c, torch.full_like(c, math.inf))
+        return c.flatten(1).amin(-1)
+
     def collision_free(self, x: torch.Tensor) -> torch.Tensor:
         """(B,) bool: every sphere of every interior support state (and interpolated state) has
-        sdf(centre) ≥ radius (SPEC §4's strict check)."""
-        return self.clearance(x) >= 0
+        sdf(centre) ≥ radius (SPEC §4's strict check) and, with self-collision on, every checked
+        sphere pair ‖c_i − c_j‖ ≥ r_i + r_j."""
+        return (self.clearance(x) >= 0) & (self.self_clearance(x) >= 0)
 
     def __repr__(self):
         return (f"Problem(robot={type(self.robot).__name__}(dof={self.dof}), N={self.n_states}, T={self.total_time}, "

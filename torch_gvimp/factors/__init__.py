@@ -2,7 +2,8 @@
 from .gp import BoundaryFactor, GPPriorFactor, gp_covariance, gp_interpolation, gp_precision, gp_transition
 from .limits import JointLimitFactor, VelocityLimitFactor
 from .obstacle import ObstacleFactor, StateFactor
+from .self_collision import SelfCollisionFactor
 from .taps import Taps
 
-__all__ = ["BoundaryFactor", "GPPriorFactor", "JointLimitFactor", "VelocityLimitFactor", "ObstacleFactor", "StateFactor", "Taps",
+__all__ = ["BoundaryFactor", "GPPriorFactor", "JointLimitFactor", "VelocityLimitFactor", "ObstacleFactor", "SelfCollisionFactor", "StateFactor", "Taps",
            "gp_covariance", "gp_interpolation", "gp_precision", "gp_transition"]

@@ -53,8 +53,16 @@ class PlanResult:
     @property
     def collision_free(self) -> torch.Tensor:
         """(B,) bool: the mean keeps every sphere of every interior support state (and
-        interpolated state) at sdf(centre) ≥ radius."""
-        return self.clearance >= 0
+        interpolated state) at sdf(centre) ≥ radius, and, with self-collision on, every checked
+        sphere pair apart (:meth:`~torch_gvimp.Problem.collision_free`)."""
+        with torch.no_grad():
+            return self.problem.collision_free(self.mean)
+
+    @property
+    def self_clearance(self) -> torch.Tensor:
+        """(B,) smallest sphere-pair clearance of the mean (+inf with self-collision off)."""
+        with torch.no_grad():
+            return self.problem.self_clearance(self.mean)
 
     @property
     def penetration(self) -> torch.Tensor:

@@ -1,0 +1,134 @@
+"""The self-collision factor: a hinge loss on pairs of the robot's own collision spheres.
+
+For each checked sphere pair p = (i, j) of links that can touch (:mod:`torch_gvimp.robots.self_pairs`),
+
+    h_p(q) = max(0, ε_self + r_i + r_j − ‖c_i(q) − c_j(q)‖),     ψ(q) = ½ Σ_p h_p(q)² / σ_self,
+
+a state factor on q like the obstacle factor (SPEC §1's hinge with the other sphere in place of
+the SDF), evaluated by the same quadrature over the Gaussian marginal of q at the same taps, and
+reported under its own cost part ``"self_collision"``.
+
+The pair differences c_i − c_j are one matrix product with a constant (S, P) matrix of ±1
+(:attr:`SelfCollisionFactor.difference`), so the whole batch, every tap and every pair is one
+GEMM, with no gather and no Python loop. The norm has a finite gradient where two centres
+coincide (zero there, the subgradient of ‖·‖ at 0 of least norm).
+"""
+from __future__ import annotations
+
+import torch
+
+from .obstacle import StateFactor
+
+__all__ = ["SelfCollisionFactor", "pair_distance"]
+
+
+def pair_distance(centers: torch.Tensor, difference: torch.Tensor) -> torch.Tensor:
+    """‖c_i − c_j‖ of every pair: centers (..., S, d), difference (S, P) with column p = e_i − e_j
+    → (..., P). The gradient is finite (zero) where a pair's centres coincide."""
+    lead, S, d = centers.shape[:-2], centers.shape[-2], centers.shape[-1]
+    c = centers.reshape(-1, S, d).permute(2, 0, 1)               # (d, M, S): batch in the GEMM rows
+    diff = c @ difference                                          # (d, M, P)
+    sq = diff.square().sum(0)                                      # (M, P)
+    # sqrt has an infinite derivative at 0; below the smallest normal number the clamp cuts the
+    # graph, so coincident centres get gradient 0 instead of NaN (distances are unchanged above it)
+    dist = sq.clamp_min(torch.finfo(sq.dtype).tiny).sqrt()
+    return dist.reshape(*lead, -1)
+
+
+class SelfCollisionFactor(StateFactor):
+    """Hinge loss of the robot's sphere pairs against each other.
+
+    h_p(q) = max(0, ε_self + r_i + r_j − ‖c_i(q) − c_j(q)‖),   ψ(q) = ½ h(q)ᵀ Σ_self⁻¹ h(q),
+    Σ_self = σ_self·I.
+
+    Args:
+        robot: anything with ``dof``, ``sphere_centers(q) -> (..., S, d)`` and ``sphere_radii(like) -> (S,)``.
+        pairs: (P, 2) integer sphere indices (i ≠ j), e.g. :func:`torch_gvimp.robots.self_pairs.pairs_for`.
+        epsilon: safety distance ε_self ≥ 0 (float or 0-d tensor, differentiable).
+        sigma_self: σ_self > 0 (float or 0-d tensor, differentiable).
+
+    Example:
+        >>> import torch, torch_gvimp as tg
+        >>> from torch_gvimp.factors import SelfCollisionFactor
+        >>> robot = tg.robots.load("wam")
+        >>> f = SelfCollisionFactor(robot, [[0, 15]], epsilon=0.03, sigma_self=2e-4)
+        >>> f.psi(torch.zeros(3, 7, dtype=torch.float64)).shape
+        torch.Size([3])
+    """
+
+    name = "self_collision"
+
+    def __init__(self, robot, pairs, epsilon, sigma_self):
+        pairs = torch.as_tensor(pairs, dtype=torch.int64)
+        S = robot.num_spheres if hasattr(robot, "num_spheres") else len(robot.sphere_radii(torch.zeros(0)))
+        if pairs.ndim != 2 or pairs.shape[1] != 2:
+            raise ValueError(f"pairs must be a (P, 2) tensor of sphere indices, got shape {tuple(pairs.shape)}")
+        if pairs.numel() and (pairs.min() < 0 or pairs.max() >= S):
+            raise ValueError(f"pairs index spheres 0..{S - 1} of this robot, got indices in "
+                             f"[{int(pairs.min())}, {int(pairs.max())}]")
+        if (pairs[:, 0] == pairs[:, 1]).any():
+            raise ValueError("pairs must join two different spheres (i != j); a sphere never collides with itself")
+        eps_t = torch.as_tensor(epsilon).detach()
+        if not torch.isfinite(eps_t).all() or (eps_t < 0).any():
+            raise ValueError(f"epsilon_self must be a finite distance >= 0, got {epsilon!r}: e.g. epsilon_self=0.03")
+        sig_t = torch.as_tensor(sigma_self).detach()
+        if not torch.isfinite(sig_t).all() or (sig_t <= 0).any():
+            raise ValueError(f"sigma_self must be > 0, got {sigma_self!r}: e.g. sigma_self=2e-4")
+        self.robot, self.pairs = robot, pairs
+        self.epsilon, self.sigma_self = epsilon, sigma_self
+        self.rows = robot.dof
+        P = pairs.shape[0]
+        diff = torch.zeros(S, P, dtype=torch.float64)
+        cols = torch.arange(P)
+        diff[pairs[:, 0], cols] = 1.0
+        diff[pairs[:, 1], cols] = -1.0
+        #: (S, P) column p = e_i − e_j, so that centresᵀ · difference = c_i − c_j
+        self.difference = diff
+        self._cache: dict = {}
+
+    @property
+    def num_pairs(self) -> int:
+        """P, the number of sphere pairs checked."""
+        return int(self.pairs.shape[0])
+
+    def _consts(self, like: torch.Tensor):
+        key = (like.dtype, like.device)
+        c = self._cache.get(key)
+        if c is None:
+            r = self.robot.sphere_radii(like)
+            rsum = r[self.pairs[:, 0].to(r.device)] + r[self.pairs[:, 1].to(r.device)]
+            c = self._cache[key] = (self.difference.to(dtype=like.dtype, device=like.device), rsum)
+        return c
+
+    def signed_distance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """‖c_i − c_j‖ − r_i − r_j of every pair: centers (..., S, d) → (..., P)."""
+        diff, rsum = self._consts(centers)
+        return pair_distance(centers, diff) - rsum
+
+    def signed_distance(self, q: torch.Tensor) -> torch.Tensor:
+        """‖c_i(q) − c_j(q)‖ − r_i − r_j of every pair: q (..., n) → (..., P)."""
+        return self.signed_distance_from_centers(self.robot.sphere_centers(q))
+
+    def hinge_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """h from sphere centres (..., S, d) → (..., P) (for callers that already have the centres)."""
+        return torch.relu(self.epsilon - self.signed_distance_from_centers(centers))
+
+    def hinge(self, q: torch.Tensor) -> torch.Tensor:
+        """h(q): (..., n) → (..., P)."""
+        return self.hinge_from_centers(self.robot.sphere_centers(q))
+
+    def residual(self, q: torch.Tensor) -> torch.Tensor:
+        """e(q) = h(q) / √σ_self: (..., n) → (..., P)."""
+        return self.hinge(q) / torch.as_tensor(self.sigma_self, dtype=q.dtype, device=q.device).sqrt()
+
+    def psi(self, q: torch.Tensor) -> torch.Tensor:
+        """ψ(q) = ½ Σ_p h_p(q)² / σ_self: (..., n) → (...,)."""
+        return 0.5 * self.hinge(q).square().sum(-1) / self.sigma_self
+
+    def clearance(self, q: torch.Tensor) -> torch.Tensor:
+        """Smallest pair clearance ‖c_i − c_j‖ − r_i − r_j: (..., n) → (...,); negative means the
+        robot collides with itself (+inf when no pair is checked)."""
+        d = self.signed_distance(q)
+        if d.shape[-1] == 0:
+            return torch.full(d.shape[:-1], float("inf"), dtype=d.dtype, device=d.device)
+        return d.amin(-1)
