@@ -60,6 +60,8 @@ class URDFRobot(Robot):
         spheres: dict link -> (k, 4) float64 rows ``[x, y, z, r]`` in that link's frame; its order
             is the sphere order of :meth:`sphere_centers`.
         sphere_link_names: (S,) the link of every sphere.
+        sphere_file: the sphere file given (None for fitted spheres or a dict); the skipped
+            self-collision pairs are read from its sibling ``.srdf`` when there is one.
 
     Joints may be revolute, continuous (limits ``±inf``), prismatic or fixed; mimic, floating and
     planar joints raise a ValueError naming the joint.
@@ -143,6 +145,8 @@ class URDFRobot(Robot):
                 "geometry or sphere rows); pass spheres="
             )
         self.spheres: dict[str, np.ndarray] = sphere_set
+        # where the spheres came from: its sibling .srdf holds the skipped self-collision pairs
+        self.sphere_file = None if spheres is None or isinstance(spheres, Mapping) else Path(spheres)
         self.sphere_link_names: list[str] = [k for k, v in sphere_set.items() for _ in range(len(v))]
         radii = np.concatenate([v[:, 3] for v in sphere_set.values()])
         limits = (torch.tensor(lower, dtype=torch.float64), torch.tensor(upper, dtype=torch.float64))
