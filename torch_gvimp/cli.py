@@ -513,6 +513,17 @@ def cmd_spheres(args) -> int:
          f"(tolerance {tol:g} m, at most {kmax} per link) in {dt:.1f} s: "
          + ", ".join(f"{k} {v}" for k, v in counts.items()) + f". Wrote {out}; use it as "
          f"robot: {{urdf: {args.urdf}, spheres: {out}}}.")
+    from .robots import self_pairs as sp
+    if sp.supports_self_collision(robot):          # the skipped self-collision pairs, beside the spheres
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            pairs = sp.compute_pairs(robot)
+        _warn_lines(caught)
+        srdf = sp.srdf_path_for(out)
+        with atomic_path(str(srdf)) as tmp:
+            sp.save_srdf(tmp, pairs, robot.urdf.robot.name or "robot")
+        _say(f"Self-collision: {len(pairs.link_pairs)} link pair(s), {pairs.num_pairs} sphere pair(s) checked; "
+             f"the {len(pairs.disabled)} skipped pair(s) written to {srdf} (read with the sphere file).")
     return 0
 
 

@@ -165,6 +165,9 @@ PROBLEM_KEYS = {
     "velocity_limit": (None, None),
     "velocity_sigma": (_positive, "; σ of the velocity-limit factor, e.g. velocity_sigma: 1.0e-3"),
     "joint_limits": (None, None),
+    "self_collision": (None, None),
+    "sigma_self": (_positive, "; sigma_self is the self-collision factor's variance σ_self, e.g. sigma_self: 2.0e-4"),
+    "epsilon_self": (_nonneg, "; epsilon_self is the self-collision safety distance ε_self (m), e.g. epsilon_self: 0.03"),
 }
 
 GVI_KEYS = {
