@@ -49,6 +49,7 @@ def main(argv=None):
             return out
         return psi
     times = {False: [], True: []}
+    cpus = {False: [], True: []}
     psi_share = {False: [], True: []}
     for rep in range(args.repeats + 1):                 # repetition 0 warms up (numba, caches)
         for on in (False, True):
@@ -57,16 +58,17 @@ def main(argv=None):
             for f in p.state_factors:
                 f.psi = timed(f)
             spent.clear()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0))
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             for f in p.state_factors:
                 f.psi = saved[id(f)]
             if rep:
                 times[on].append(wall)
+                cpus[on].append(cpu)
                 psi_share[on].append(dict(spent))
             b = r.settings["best_index"]
-            print(f"rep {rep} self_collision={on!s:5}: {wall:.3f} s, stages {len(r.settings['stages'])}, passed "
+            print(f"rep {rep} self_collision={on!s:5}: {wall:.3f} s (CPU {cpu:.3f} s), stages {len(r.settings['stages'])}, passed "
                   f"{r.settings['passed']}, clearance {r.settings['own_check']['clearance'][b]:+.4f}, self clearance "
                   f"{r.settings['own_check']['self_clearance'][b]:+.4f}, psi s {', '.join(f'{k} {v:.3f}' for k, v in spent.items())}",
                   flush=True)
@@ -75,6 +77,12 @@ def main(argv=None):
     print(f"\nWAM desk, {args.dtype}, {args.threads} thread(s): {pairs} sphere pairs checked")
     print(f"median wall without {off:.3f} s, with {on:.3f} s: {on / off:.2f}x "
           f"(per-repeat ratios {', '.join(f'{x:.2f}' for x in ratios)})")
+    c_off, c_on = statistics.median(cpus[False]), statistics.median(cpus[True])
+    print(f"median CPU without {c_off:.3f} s, with {c_on:.3f} s: {c_on / c_off:.2f}x")
+    for on in (False, True):
+        share = {k: statistics.median(d[k] for d in psi_share[on]) for k in psi_share[on][0]}
+        print(f"self_collision={on}: median time inside psi per plan: "
+              + ", ".join(f"{k} {v:.3f} s" for k, v in share.items()))
 
 
 if __name__ == "__main__":

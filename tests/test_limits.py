@@ -87,10 +87,10 @@ def test_planner_uses_the_closed_form_for_limits_and_it_equals_dense_quadrature(
 def test_limits_are_on_by_default_for_urdf_robots_only():
     wam = tg.robots.load("wam")
     p = tg.Problem(wam, far_sdf3(), [0.0] * 7, [0.1] * 7)
-    assert [f.name for f in p.state_factors] == ["collision", "limits"]
+    assert [f.name for f in p.state_factors] == ["collision", "limits", "self_collision"]
     assert torch.equal(p.joint_limit_factor.upper, wam.joint_limits[1])
     p2 = tg.Problem(wam, far_sdf3(), [0.0] * 7, [0.1] * 7, joint_limits=None)
-    assert [f.name for f in p2.state_factors] == ["collision"]
+    assert [f.name for f in p2.state_factors] == ["collision", "self_collision"]
     pt = tg.Problem(tg.PointRobot(dim=3, radius=0.1), far_sdf3(), [0.0] * 3, [1.0] * 3)
     assert [f.name for f in pt.state_factors] == ["collision"]
 

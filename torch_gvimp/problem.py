@@ -150,7 +150,8 @@ class Problem:
         self.self_collision = self._self_collision_factor(self_collision, sigma_self, epsilon_self, srdf, self_pairs)
         self.sigma_self = None if self.self_collision is None else self.self_collision.sigma_self
         self.epsilon_self = None if self.self_collision is None else self.self_collision.epsilon
-        self.state_factors = [self.obstacle] + ([self.self_collision] if self.self_collision is not None else []) + extra
+        # self-collision last: the obstacle factor stays first and the extras keep their places
+        self.state_factors = [self.obstacle] + extra + ([self.self_collision] if self.self_collision is not None else [])
         if warn_collisions:
             self._warn_boundary_collisions()
 
