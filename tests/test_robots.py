@@ -296,29 +296,39 @@ def test_fused_fk_equals_pytorch_kinematics(which, wam, mesh_arm):
 
 
 def test_sub_chains(wam, wam_configs):
-    """end_link gives a serial chain (pk.build_serial_chain_from_urdf), base_link re-roots FK."""
-    # A serial chain holds only the ancestors of end_link (side branches like wam_dh_2 drop out).
-    offsets = {"wam_link3": [[0.0, 0.01, 0.3, 0.06]], "wam_dh_4": [[0.02, 0.0, 0.1, 0.05]]}
+    """end_link ends the planning chain (the joints past it locked, their links kept); base_link re-roots FK."""
+    offsets = {"wam_link3": [[0.0, 0.01, 0.3, 0.06]], "wam_dh_4": [[0.02, 0.0, 0.1, 0.05]],
+               "wam_dh_7": [[0.0, 0.0, 0.05, 0.04]]}
     urdf = robots_dir() / "wam" / "wam.urdf"
-    serial = URDFRobot(urdf, spheres=offsets, end_link="wam_dh_4")
+    with pytest.warns(UserWarning, match=r"4 planning joints.*locked 3 joint\(s\).*wam_j5=0, wam_j6=0, wam_j7=0"):
+        serial = URDFRobot(urdf, spheres=offsets, end_link="wam_dh_4")
     assert serial.joint_names == ["wam_j1", "wam_j2", "wam_j3", "wam_j4"]
+    assert serial.locked_joints == {"wam_j5": 0.0, "wam_j6": 0.0, "wam_j7": 0.0}
     assert serial.joint_limits[0].tolist() == [lo for lo, _ in WAM_LIMITS[:4]]
     q = torch.tensor(wam_configs[:20])
-    full = wam.link_transforms(q, ["wam_link3", "wam_dh_4"])
-    expected = torch.stack([full[:, 0, :3, :3] @ torch.tensor([0.0, 0.01, 0.3], dtype=F64) + full[:, 0, :3, 3],
-                            full[:, 1, :3, :3] @ torch.tensor([0.02, 0.0, 0.1], dtype=F64) + full[:, 1, :3, 3]], 1)
+    q_full = torch.cat([q[:, :4], torch.zeros(20, 3, dtype=F64)], 1)  # the locked joints at 0
+    full = wam.link_transforms(q_full, list(offsets))
+    expected = torch.stack([full[:, i, :3, :3] @ torch.tensor(rows[0][:3], dtype=F64) + full[:, i, :3, 3]
+                            for i, rows in enumerate(offsets.values())], 1)
     torch.testing.assert_close(serial.sphere_centers(q[:, :4]), expected, rtol=0, atol=1e-12)
-    assert serial.link_names == ["wam_base", "wam_link1", "wam_link2", "wam_link3", "wam_link4", "wam_dh_4"]
-    with pytest.raises(ValueError, match=r"\['wam_dh_2'\].*links are"):
-        URDFRobot(urdf, spheres={"wam_dh_2": [[0, 0, 0, 0.1]]}, end_link="wam_dh_4")
-    # Re-rooted at wam_link3: frames are relative to that link; only joints below it remain.
-    sub = URDFRobot(urdf, spheres={"wam_dh_4": [[0.02, 0.0, 0.1, 0.05]]}, base_link="wam_link3")
+    assert set(serial.link_names) == set(wam.link_names)  # the links past end_link stay in the model
+    with pytest.raises(ValueError, match=r"\['hand'\].*links are"):
+        URDFRobot(urdf, spheres={"hand": [[0, 0, 0, 0.1]]}, end_link="wam_dh_4")
+    # Re-rooted at wam_link3: frames are relative to that link; only joints below it plan, the
+    # joints above are locked (at 0) and the links above stay, fixed in the new base frame.
+    with pytest.warns(UserWarning, match=r"wam_j1=0, wam_j2=0, wam_j3=0"):
+        sub = URDFRobot(urdf, spheres={"wam_dh_4": [[0.02, 0.0, 0.1, 0.05]], "wam_base": [[0, 0, 0, 0.15]]},
+                        base_link="wam_link3")
     assert sub.joint_names == ["wam_j4", "wam_j5", "wam_j6", "wam_j7"]
-    T = wam.link_transforms(q, ["wam_link3", "wam_dh_4"])
-    rel = torch.linalg.solve(T[:, 0], T[:, 1])
-    torch.testing.assert_close(sub.link_transforms(q[:, 3:], ["wam_dh_4"])[:, 0], rel, rtol=0, atol=1e-12)
+    assert sub.link_names[0] == "wam_link3" and set(sub.link_names) == set(wam.link_names)
+    q_up = torch.cat([torch.zeros(20, 3, dtype=F64), q[:, 3:]], 1)
+    T = wam.link_transforms(q_up, ["wam_link3", "wam_dh_4", "wam_base"])
+    rel = torch.linalg.solve(T[:, :1], T[:, 1:])
+    torch.testing.assert_close(sub.link_transforms(q[:, 3:], ["wam_dh_4", "wam_base"]), rel, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match=r"end_link 'hand' is not a link"):
         URDFRobot(urdf, spheres=offsets, end_link="hand")
+    with pytest.raises(ValueError, match=r"end_link 'wam_link2' is not below base_link 'wam_link3'"):
+        URDFRobot(urdf, spheres=offsets, base_link="wam_link3", end_link="wam_link2")
 
 
 # --------------------------------------------------------------------------- sphere files
@@ -352,8 +362,8 @@ def _urdf_with(tmp_path, joint_xml, name="bad.urdf"):
 
 def test_error_mimic_joint(tmp_path):
     path = _urdf_with(tmp_path, '<joint name="follower" type="revolute"><parent link="b"/><child link="c"/>'
-                                '<limit lower="-1" upper="1" effort="1" velocity="1"/><mimic joint="ok"/></joint>')
-    with pytest.raises(ValueError, match=r"'follower' mimics joint 'ok'"):
+                                '<limit lower="-1" upper="1" effort="1" velocity="1"/><mimic joint="ghost"/></joint>')
+    with pytest.raises(ValueError, match=r"'follower' mimics 'ghost', which is not a joint"):
         URDFRobot(path, spheres={"b": [[0, 0, 0, 0.1]]})
 
 

@@ -19,9 +19,10 @@ Two details of pk's URDF parser are corrected before the chain is used:
 
 from __future__ import annotations
 
-import copy
 import math
+import warnings
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -40,29 +41,65 @@ _SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
 class URDFRobot(Robot):
     """A URDF arm with collision spheres attached to its links.
 
+    The planning group and the collision model are two things:
+
+    * the **planning joints** (``joint_names``, the coordinates of ``q``) are the moving joints on
+      the path ``base_link -> end_link`` (without ``end_link``: every moving joint below
+      ``base_link``, except the wheels of a mobile base, see below);
+    * the **collision model** is the whole URDF tree: every other moving joint is *locked* at a
+      constant (``locked_joints``, else 0 clamped into its limits), and every link that carries
+      spheres collides, the hand and fingers past ``end_link`` and the parts rigidly attached off
+      the chain (a torso column, a head, a camera bracket) included.
+
+    A mimic joint follows its master, ``theta_mimic = multiplier * theta_master + offset`` (URDF
+    defaults 1 and 0), in the FK, the sphere centres and the limits: a planning joint's limits are
+    intersected with ``(limits_mimic - offset) / multiplier`` of every joint that follows it, and
+    the gradient of a mimic's motion flows to its master.  A mimic whose master is locked is locked
+    at ``multiplier * value + offset``.  A ``<mimic>`` tag and the ``<axis>`` of a fixed joint are
+    ignored (a zero axis there is harmless).
+
+    Without ``end_link``, continuous joints whose child link is named like a wheel or a caster
+    (``wheel``, ``caster`` in the name) are locked, not planned: a joint-space planner cannot
+    drive a mobile base.  Whenever joints are locked, a one-line :class:`UserWarning` lists them,
+    so that a user sees why ``dof`` is 7 and not 9.
+
     Args:
         urdf_path: the URDF file.
         spheres: a YAML sphere file (``link: [[x, y, z, r], ...]``, offsets in the link frame), a
-            dict of the same form, or None to fit spheres to the collision geometry
-            (:func:`torch_gvimp.robots.spheres.fit_spheres`).
+            dict of the same form, or None to fit spheres to the collision geometry of every link
+            of the tree (:func:`torch_gvimp.robots.spheres.fit_spheres`).
         mesh_dir: folder against which ``package://pkg/...`` and relative mesh paths are resolved
             first (tried as ``mesh_dir/pkg/...`` then ``mesh_dir/...``), before the URDF's folder.
-        base_link: root of the chain (default: the URDF's root link).  FK is expressed in it.
-        end_link: when given, a serial chain from ``base_link`` to ``end_link``
-            (``pk.build_serial_chain_from_urdf``); otherwise the whole tree.
+        base_link: the frame of the FK and of the sphere centres (default: the URDF's root link).
+            Joints above it are locked; the links above it stay in the collision model.
+        end_link: the end of the planning chain (default: none, every moving joint plans).
+        locked_joints: ``{joint name: value}`` for moving joints that are not planning joints
+            (rad or m, within the joint's limits).  Joints not named are locked at 0 clamped into
+            their limits.
         workspace_dim: 3, or 2 for planar arms (centres projected to the x-y plane: z dropped).
         fit_tolerance: fitting only: surface points may lie this far (m) outside the spheres.
         max_spheres_per_link: fitting only: at most this many spheres per link.
 
     Attributes:
-        chain: the pk chain (float64), in the base frame.
-        link_names: the chain's links (pk frame order).
+        chain: the pk chain (float64) of the whole tree rooted at ``base_link``, with locked joints
+            made fixed; its joint parameters are the planning joints and the mimic joints that
+            follow them (``chain.get_joint_parameter_names()``, values from :meth:`chain_q`).
+        link_names: every link of the tree (pk frame order, ``base_link`` first).
+        link_parent: link -> its parent link in the URDF (the URDF's root -> None), the whole tree.
+        locked_joints: joint -> the value it is locked at (independent joints only; mimic joints
+            of locked joints follow them).  ``URDFRobot(path, locked_joints=r.locked_joints, ...)``
+            rebuilds the same robot.
+        mimic_joints: mimic joint -> ``(master, multiplier, offset)`` as in the URDF.
+        link_body: link -> the index of its rigid body: links with the same index never move with
+            respect to each other (they are joined by fixed or locked joints); 0 is the body of
+            ``base_link``.
         spheres: dict link -> (k, 4) float64 rows ``[x, y, z, r]`` in that link's frame; its order
             is the sphere order of :meth:`sphere_centers`.
         sphere_link_names: (S,) the link of every sphere.
+        sphere_link_index: (S,) int64 tensor, the index in ``link_names`` of every sphere's link.
 
-    Joints may be revolute, continuous (limits ``±inf``), prismatic or fixed; mimic, floating and
-    planar joints raise a ValueError naming the joint.
+    Joints may be revolute, continuous (limits ``±inf``), prismatic or fixed, and may mimic
+    another; floating and planar joints raise a ValueError naming the joint.
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -81,6 +118,7 @@ class URDFRobot(Robot):
         workspace_dim: int = 3,
         fit_tolerance: float = 0.005,
         max_spheres_per_link: int = 12,
+        locked_joints: Mapping[str, float] | None = None,
     ):
         if workspace_dim not in (2, 3):
             raise ValueError(f"workspace_dim must be 2 or 3, got {workspace_dim!r}")
@@ -88,6 +126,10 @@ class URDFRobot(Robot):
             raise ValueError(
                 f"fit_tolerance must be >= 0 and max_spheres_per_link >= 1, got {fit_tolerance!r}, "
                 f"{max_spheres_per_link!r}"
+            )
+        if locked_joints is not None and not isinstance(locked_joints, Mapping):
+            raise ValueError(
+                f"locked_joints must be a mapping joint name -> value, got {type(locked_joints).__name__}"
             )
         path = Path(urdf_path).expanduser().resolve()
         if not path.is_file():
@@ -110,16 +152,32 @@ class URDFRobot(Robot):
             raise ValueError(f"URDF file {path} could not be parsed: {type(err).__name__}: {err}") from None
         self._check_model(base_link, end_link)
 
-        self.chain = self._build_chain(data, base_link, end_link)
+        joints = _parse_joints(self.urdf)
+        by_child = {j.child: j for j in joints.values()}
+        root_link = next(iter({j.parent for j in joints.values()} - set(by_child)))
+        self.link_parent: dict[str, str | None] = {root_link: None}
+        self.link_parent.update({j.child: j.parent for j in joints.values()})
+        base = root_link if base_link is None else base_link
+        planning = self._planning_joints(joints, by_child, base, end_link)
+        values = self._locked_values(joints, planning, dict(locked_joints or {}), base, end_link)
+        self.locked_joints: dict[str, float] = values
+        self.mimic_joints: dict[str, tuple[str, float, float]] = {
+            j.name: j.mimic for j in joints.values() if j.mimic is not None
+        }
+        coords = _coordinates(joints, planning, values)
+
+        self.chain = _build_chain(joints, coords, by_child, base, path)
         self.link_names: list[str] = [self.chain.idx_to_frame[i] for i in range(len(self.chain.idx_to_frame))]
-        joint_names = list(self.chain.get_joint_parameter_names())
-        lower, upper = [], []
-        for name in joint_names:
-            joint = self.urdf.joint_map[name]
-            lim = joint.limit
-            unlimited = joint.type == "continuous" or lim is None
-            lower.append(-math.inf if unlimited or lim.lower is None else float(lim.lower))
-            upper.append(math.inf if unlimited or lim.upper is None else float(lim.upper))
+        chain_joints = list(self.chain.get_joint_parameter_names())
+        joint_names = [name for name in chain_joints if name in planning]
+        # chain joint c takes the value multiplier_c * q[master_c] + offset_c.
+        master = [joint_names.index(coords[c][0]) for c in chain_joints]
+        self._chain_map = (
+            torch.tensor(master, dtype=torch.int64),
+            torch.tensor([coords[c][1] for c in chain_joints], dtype=torch.float64),
+            torch.tensor([coords[c][2] for c in chain_joints], dtype=torch.float64),
+        )
+        lower, upper = _planning_limits(joints, coords, joint_names, path)
 
         if spheres is None:
             sphere_set = self.fit_spheres(fit_tolerance, max_spheres_per_link)
@@ -133,25 +191,40 @@ class URDFRobot(Robot):
         unknown = [name for name in sphere_set if name not in self.link_names]
         if unknown:
             raise ValueError(
-                f"{source} names link(s) {unknown} that are not in the chain of {path.name}; "
+                f"{source} names link(s) {unknown} that are not in the tree of {path.name}; "
                 f"its links are: {self.link_names}"
             )
         sphere_set = {k: v for k, v in sphere_set.items() if len(v)}
         if not sphere_set:
             raise ValueError(
-                f"{source}: no collision spheres for {path} (no link of the chain has collision "
+                f"{source}: no collision spheres for {path} (no link of the tree has collision "
                 "geometry or sphere rows); pass spheres="
             )
         self.spheres: dict[str, np.ndarray] = sphere_set
         self.sphere_link_names: list[str] = [k for k, v in sphere_set.items() for _ in range(len(v))]
+        self.sphere_link_index = torch.tensor(
+            [self.link_names.index(k) for k in self.sphere_link_names], dtype=torch.int64
+        )
         radii = np.concatenate([v[:, 3] for v in sphere_set.values()])
         limits = (torch.tensor(lower, dtype=torch.float64), torch.tensor(upper, dtype=torch.float64))
         super().__init__(radii=radii, joint_names=joint_names, workspace_dim=workspace_dim, joint_limits=limits)
 
-        frames = _frames_from_chain(self.chain, joint_names)
+        frames = _frames_from_chain(self.chain, chain_joints, self._chain_map)
         offsets = np.concatenate([v[:, :3] for v in sphere_set.values()])
         self._sphere_fk = _FusedFK(frames, self.sphere_link_names, offsets)
         self._link_fk = _FusedFK(frames, self.link_names, None)
+        self.link_body: dict[str, int] = dict(zip(self.link_names, self._link_fk.body_of_target))
+        if values:
+            shown = ", ".join(f"{k}={v:.6g}" for k, v in list(values.items())[:8])
+            more = f" and {len(values) - 8} more" if len(values) > 8 else ""
+            followers = sorted(m for m, (src, _, _) in self.mimic_joints.items()
+                               if joints[m].type != "fixed" and coords[m][0] is None)
+            tail = f" (mimic joints {followers} follow them)" if followers else ""
+            warnings.warn(
+                f"{path.name}: {self.dof} planning joints {joint_names}; locked {len(values)} joint(s) "
+                f"off the chain {shown}{more}{tail}; change them with locked_joints={{name: value}}",
+                stacklevel=2,
+            )
 
     # ------------------------------------------------------------------ kinematics
     def sphere_centers(self, q: torch.Tensor) -> torch.Tensor:
@@ -182,9 +255,26 @@ class URDFRobot(Robot):
             return T
         missing = [name for name in links if name not in self.link_names]
         if missing:
-            raise ValueError(f"unknown link(s) {missing}; the chain's links are {self.link_names}")
+            raise ValueError(f"unknown link(s) {missing}; the tree's links are {self.link_names}")
         idx = torch.tensor([self.link_names.index(name) for name in links], device=T.device)
         return T.index_select(-3, idx)
+
+    def chain_q(self, q: torch.Tensor) -> torch.Tensor:
+        """The values of the pk chain's joint parameters: planning joints and their mimics.
+
+        ``theta_c = multiplier_c * q[master_c] + offset_c`` (1 and 0 for a planning joint itself),
+        in the order of ``chain.get_joint_parameter_names()``; ``chain.forward_kinematics(
+        robot.chain_q(q))`` is pk's FK of this robot.
+
+        Args:
+            q: (..., n) planning joint values.
+
+        Returns:
+            (..., m) chain joint values in q's dtype/device, differentiable in q.
+        """
+        q = self._check_q(q)
+        idx, mult, off = (t.to(q.device) for t in self._chain_map)
+        return q.index_select(-1, idx) * mult.to(q.dtype) + off.to(q.dtype)
 
     # ------------------------------------------------------------------ geometry
     def collision_parts(self, link: str) -> list[sph.GeometryPart]:
@@ -221,7 +311,7 @@ class URDFRobot(Robot):
         return out
 
     def fit_spheres(self, tolerance: float = 0.005, max_spheres_per_link: int = 12) -> dict[str, np.ndarray]:
-        """Fit covering spheres to every link of the chain that has collision geometry."""
+        """Fit covering spheres to every link of the tree that has collision geometry (``link_names`` order)."""
         fitted = {}
         for link in self.link_names:
             parts = self.collision_parts(link)
@@ -240,6 +330,7 @@ class URDFRobot(Robot):
         joints = self.urdf.robot.joints
         if not joints:
             raise ValueError(f"URDF file {path} has no joints")
+        by_name = {j.name: j for j in joints}
         for j in joints:
             if j.type in ("floating", "planar"):
                 raise ValueError(
@@ -248,16 +339,27 @@ class URDFRobot(Robot):
                 )
             if j.type not in _SUPPORTED_JOINTS:
                 raise ValueError(f"URDF file {path}: joint '{j.name}' has unknown type {j.type!r}")
-            if j.mimic is not None:
-                raise ValueError(
-                    f"URDF file {path}: joint '{j.name}' mimics joint '{j.mimic.joint}'; mimic joints "
-                    "are not supported (give every joint its own coordinate)"
-                )
             for role, link in (("parent", j.parent), ("child", j.child)):
                 if link not in links:
                     raise ValueError(f"URDF file {path}: joint '{j.name}' names unknown {role} link '{link}'")
-            if j.type != "fixed" and j.axis is not None and not np.linalg.norm(j.axis) > 0:
+            if j.type == "fixed":
+                continue  # its axis and any <mimic> tag mean nothing
+            if j.axis is not None and not np.linalg.norm(j.axis) > 0:
                 raise ValueError(f"URDF file {path}: joint '{j.name}' has a zero axis")
+            if j.mimic is not None:
+                master = by_name.get(j.mimic.joint)
+                if master is None or master.type == "fixed":
+                    what = "is not a joint" if master is None else "is a fixed joint"
+                    raise ValueError(
+                        f"URDF file {path}: joint '{j.name}' mimics '{j.mimic.joint}', which {what} "
+                        "of the URDF; a mimic joint must follow a moving joint"
+                    )
+                seen, k = [j.name], master
+                while k.mimic is not None and k.type != "fixed":
+                    if k.name in seen:
+                        raise ValueError(f"URDF file {path}: mimic joints form a loop: {' -> '.join(seen + [k.name])}")
+                    seen.append(k.name)
+                    k = by_name[k.mimic.joint]
         children = [j.child for j in joints]
         twice = sorted({c for c in children if children.count(c) > 1})
         if twice:
@@ -269,32 +371,231 @@ class URDFRobot(Robot):
             if name is not None and name not in links:
                 raise ValueError(f"{role} '{name}' is not a link of {path}; its links are: {links}")
 
-    def _build_chain(self, data: bytes, base_link, end_link):
-        # pk parses the URDF once; its frames are then given float64 origins and the URDF's axes.
+    def _planning_joints(self, joints, by_child, base: str, end_link: str | None) -> list[str]:
+        """Names of the independent moving joints that plan (any order; the chain orders them)."""
+        independent = lambda j: j.type != "fixed" and j.mimic is None  # noqa: E731
         if end_link is not None:
-            parsed = pk.build_serial_chain_from_urdf(data, end_link, base_link or "")
-        else:
-            parsed = pk.build_chain_from_urdf(data)
-        by_child = {j.child: j for j in self.urdf.robot.joints}
-        for name in parsed.get_frame_names(exclude_fixed=False):
-            frame = parsed.find_frame(name)
-            if frame.link.offset is not None:
-                frame.link.offset = pk.Transform3d(matrix=frame.link.offset.get_matrix().to(torch.float64))
-            joint = by_child.get(name)
-            if joint is None or frame.joint.offset is None:
-                continue  # the chain's root: pk gives it no joint
-            origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=np.float64)
-            frame.joint.offset = pk.Transform3d(matrix=torch.tensor(origin, dtype=torch.float64))
-            axis = np.array([1.0, 0.0, 0.0]) if joint.axis is None else np.asarray(joint.axis, dtype=np.float64)
-            frame.joint.axis = torch.tensor(axis / np.linalg.norm(axis), dtype=torch.float64)
-        if end_link is not None:
-            return pk.SerialChain(parsed, end_link, "", dtype=torch.float64)
-        root = parsed.find_frame(parsed.idx_to_frame[0])
-        if base_link is not None and base_link != root.name:
-            root = copy.deepcopy(parsed.find_frame(base_link))
-            root.joint = pk.frame.Joint(dtype=torch.float64)
-            root.link.offset = None
-        return pk.Chain(root, dtype=torch.float64)
+            path, link = [], end_link
+            while link != base:
+                joint = by_child.get(link)
+                if joint is None:
+                    raise ValueError(
+                        f"end_link '{end_link}' is not below base_link '{base}' in {self.urdf_path.name}; "
+                        f"the links above '{end_link}' are {self._ancestors(end_link)}"
+                    )
+                path.append(joint)
+                link = joint.parent
+            return [j.name for j in reversed(path) if independent(j)]
+        below = set(self._subtree(base))
+        return [
+            j.name for j in joints.values()
+            if independent(j) and j.parent in below and not _is_wheel(j)
+        ]
+
+    def _ancestors(self, link: str) -> list[str]:
+        out = []
+        while self.link_parent.get(link) is not None:
+            link = self.link_parent[link]
+            out.append(link)
+        return out
+
+    def _subtree(self, link: str) -> list[str]:
+        children: dict[str, list[str]] = {}
+        for child, parent in self.link_parent.items():
+            if parent is not None:
+                children.setdefault(parent, []).append(child)
+        out, stack = [], [link]
+        while stack:
+            out.append(stack.pop())
+            stack.extend(children.get(out[-1], []))
+        return out
+
+    def _locked_values(self, joints, planning, given: dict, base, end_link) -> dict[str, float]:
+        """Value of every independent moving joint that does not plan; checks ``locked_joints``."""
+        path = self.urdf_path.name
+        lockable = [n for n, j in joints.items() if j.type != "fixed" and j.mimic is None and n not in planning]
+        for name, value in given.items():
+            joint = joints.get(name)
+            if joint is None:
+                raise ValueError(
+                    f"locked_joints: '{name}' is not a joint of {path}; the joints that can be "
+                    f"locked are {lockable}"
+                )
+            if joint.type == "fixed":
+                raise ValueError(f"locked_joints: joint '{name}' of {path} is fixed; leave it out")
+            if joint.mimic is not None:
+                raise ValueError(
+                    f"locked_joints: joint '{name}' of {path} mimics '{joint.mimic[0]}'; lock "
+                    f"'{joint.mimic[0]}' instead (the mimic follows it)"
+                )
+            if name in planning:
+                chain = f"the chain {base} -> {end_link}" if end_link else f"the tree below {base}"
+                raise ValueError(
+                    f"locked_joints: joint '{name}' of {path} is a planning joint (it moves {chain}); "
+                    "to lock it, end the chain before it with end_link= or leave it out of locked_joints"
+                )
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"locked_joints: joint '{name}': value must be a number, got {value!r}") from None
+            if not math.isfinite(v) or not joint.lower <= v <= joint.upper:
+                raise ValueError(
+                    f"locked_joints: joint '{name}' = {v!r} is outside its limits "
+                    f"[{joint.lower}, {joint.upper}] in {path}; give a value within them"
+                )
+        return {n: float(given[n]) if n in given else min(max(0.0, joints[n].lower), joints[n].upper)
+                for n in lockable}
+
+
+# ---------------------------------------------------------------------------- the kinematic tree
+_WHEEL_WORDS = ("wheel", "caster")
+
+
+@dataclass(frozen=True)
+class _Joint:
+    """A URDF joint in float64: ``T_parent_child = origin @ motion(theta)``."""
+
+    name: str
+    type: str  # revolute, continuous, prismatic or fixed
+    parent: str
+    child: str
+    origin: np.ndarray  # (4, 4)
+    axis: np.ndarray | None  # (3,) unit vector; None for fixed joints
+    lower: float  # -inf / +inf where unlimited
+    upper: float
+    mimic: tuple[str, float, float] | None  # (master, multiplier, offset); None for fixed joints
+
+
+def _parse_joints(urdf) -> dict[str, _Joint]:
+    """The URDF's joints in file order.  The URDF default axis is x (pk's parser defaults to z)."""
+    out = {}
+    for j in urdf.robot.joints:
+        moving = j.type != "fixed"
+        axis = None
+        if moving:
+            axis = np.array([1.0, 0.0, 0.0]) if j.axis is None else np.asarray(j.axis, dtype=np.float64)
+            axis = axis / np.linalg.norm(axis)
+        lim = j.limit
+        unlimited = not moving or j.type == "continuous" or lim is None
+        mimic = None
+        if moving and j.mimic is not None:
+            mult = 1.0 if j.mimic.multiplier is None else float(j.mimic.multiplier)
+            off = 0.0 if j.mimic.offset is None else float(j.mimic.offset)
+            mimic = (j.mimic.joint, mult, off)
+        out[j.name] = _Joint(
+            name=j.name, type=j.type, parent=j.parent, child=j.child,
+            origin=np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=np.float64),
+            axis=axis,
+            lower=-math.inf if unlimited or lim.lower is None else float(lim.lower),
+            upper=math.inf if unlimited or lim.upper is None else float(lim.upper),
+            mimic=mimic,
+        )
+    return out
+
+
+def _is_wheel(joint: _Joint) -> bool:
+    return joint.type == "continuous" and any(w in joint.child.lower() for w in _WHEEL_WORDS)
+
+
+def _coordinates(joints, planning, locked) -> dict[str, tuple[str | None, float, float]]:
+    """Moving joint -> ``(master, a, b)``: ``theta = a q[master] + b``, or the constant ``b`` (master None)."""
+    out: dict[str, tuple[str | None, float, float]] = {n: (n, 1.0, 0.0) for n in planning}
+    out.update({n: (None, 0.0, v) for n, v in locked.items()})
+
+    def resolve(name):
+        if name not in out:
+            src, mult, off = joints[name].mimic
+            master, a, b = resolve(src)
+            out[name] = (master, mult * a, mult * b + off) if master is not None else (None, 0.0, mult * b + off)
+        return out[name]
+
+    for name, joint in joints.items():
+        if joint.type != "fixed":
+            resolve(name)
+    return out
+
+
+def _motion(joint: _Joint, theta: float) -> np.ndarray:
+    """The 4x4 joint motion: rotation by theta about the axis (Rodrigues) or translation theta axis."""
+    M = np.eye(4)
+    if joint.type == "prismatic":
+        M[:3, 3] = theta * joint.axis
+    else:
+        K = _skew(joint.axis)
+        M[:3, :3] = np.eye(3) + math.sin(theta) * K + (1.0 - math.cos(theta)) * (K @ K)
+    return M
+
+
+def _build_chain(joints, coords, by_child, base: str, path: Path):
+    """The pk chain of the whole tree rooted at ``base``, in float64.
+
+    Joints with a constant coordinate (fixed, locked, mimics of locked joints) become fixed joints
+    with origin ``origin @ motion(value)``.  The joints between the URDF's root and ``base`` are
+    reversed (a fixed joint ``P -> C`` with ``T_PC`` becomes ``C -> P`` with ``T_PC^-1``), so that
+    every link of the URDF is in the chain and its frames are expressed in ``base``.
+    """
+    edges: dict[str, list[tuple[str, str, np.ndarray, _Joint | None]]] = {}  # parent -> children
+
+    def constant(j: _Joint) -> np.ndarray:
+        if j.type == "fixed":
+            return j.origin
+        return j.origin @ _motion(j, coords[j.name][2])
+
+    reversed_joints = set()
+    link = base
+    while link in by_child:
+        j = by_child[link]
+        if j.type != "fixed" and coords[j.name][0] is not None:
+            raise ValueError(
+                f"{path.name}: joint '{j.name}' above base_link '{base}' follows planning joint "
+                f"'{coords[j.name][0]}' (a mimic); choose a base_link above it"
+            )
+        edges.setdefault(link, []).append((j.parent, j.name, np.linalg.inv(constant(j)), None))
+        reversed_joints.add(j.name)
+        link = j.parent
+    for j in joints.values():
+        if j.name in reversed_joints:
+            continue
+        moving = j.type != "fixed" and coords[j.name][0] is not None
+        edges.setdefault(j.parent, []).append((j.child, j.name, j.origin if moving else constant(j), j if moving else None))
+
+    def frame(link: str, joint: pk.frame.Joint) -> pk.frame.Frame:
+        f = pk.frame.Frame(link, link=pk.frame.Link(link), joint=joint)
+        for child, name, offset, moving in edges.get(link, []):
+            jtype = "fixed" if moving is None else ("prismatic" if moving.type == "prismatic" else "revolute")
+            axis = None if moving is None else torch.tensor(moving.axis, dtype=torch.float64)
+            pk_joint = pk.frame.Joint(
+                name, offset=pk.Transform3d(matrix=torch.tensor(offset, dtype=torch.float64)),
+                joint_type=jtype, axis=axis, dtype=torch.float64,
+            )
+            f.add_child(frame(child, pk_joint))
+        return f
+
+    return pk.Chain(frame(base, pk.frame.Joint(dtype=torch.float64)), dtype=torch.float64)
+
+
+def _planning_limits(joints, coords, joint_names, path: Path) -> tuple[list[float], list[float]]:
+    """Limits of the planning joints, narrowed by the limits of the mimic joints that follow them.
+
+    A follower ``theta_m = a q + b`` within ``[lo_m, hi_m]`` needs ``q`` within
+    ``[(lo_m - b) / a, (hi_m - b) / a]`` (ends swapped when ``a < 0``).
+    """
+    lower = {n: joints[n].lower for n in joint_names}
+    upper = {n: joints[n].upper for n in joint_names}
+    for name, (master, a, b) in coords.items():
+        if master is None or name == master or a == 0.0:
+            continue
+        j = joints[name]
+        lo, hi = (j.lower - b) / a, (j.upper - b) / a
+        lo, hi = (hi, lo) if a < 0 else (lo, hi)
+        lower[master], upper[master] = max(lower[master], lo), min(upper[master], hi)
+        if lower[master] > upper[master]:
+            raise ValueError(
+                f"{path.name}: the limits of mimic joint '{name}' [{j.lower}, {j.upper}] leave no "
+                f"value of its master '{master}' within the master's limits "
+                f"[{joints[master].lower}, {joints[master].upper}]"
+            )
+    return [lower[n] for n in joint_names], [upper[n] for n in joint_names]
 
 
 def resolve_mesh_path(filename: str, urdf_dir: Path, mesh_dir: Path | None = None, link: str = "?") -> Path:
@@ -323,25 +624,30 @@ def resolve_mesh_path(filename: str, urdf_dir: Path, mesh_dir: Path | None = Non
 
 
 # ---------------------------------------------------------------------------- fused FK
-def _frames_from_chain(chain, joint_names: list[str]) -> list[dict]:
-    """Per pk frame (pk index order): parent index, static offset (4x4), joint type, axis, q index."""
+def _frames_from_chain(chain, chain_joints: list[str], chain_map) -> list[dict]:
+    """Per pk frame (pk index order): parent index, static offset (4x4), joint type, axis, and the
+    coordinate ``theta = mult q[q_index] + offset`` of its joint (``chain_map`` of :class:`URDFRobot`)."""
+    master, mult, off = (t.numpy() for t in chain_map)
     frames = []
     for i in range(len(chain.idx_to_frame)):
         name = chain.idx_to_frame[i]
         frame = chain.find_frame(name)
         path = chain.parents_indices[i].tolist()
         static = np.eye(4)
-        for off in (frame.link.offset, frame.joint.offset):  # pk: local = link_offset @ joint_offset @ motion
-            if off is not None:
-                static = static @ off.get_matrix().detach().to(torch.float64).cpu().numpy()[0]
+        for offset in (frame.link.offset, frame.joint.offset):  # pk: local = link_offset @ joint_offset @ motion
+            if offset is not None:
+                static = static @ offset.get_matrix().detach().to(torch.float64).cpu().numpy()[0]
         jtype = frame.joint.joint_type
+        c = chain_joints.index(frame.joint.name) if jtype != "fixed" else -1
         frames.append(dict(
             name=name,
             parent=path[-2] if len(path) > 1 else -1,
             static=static,
             type=jtype,
             axis=frame.joint.axis.detach().to(torch.float64).cpu().numpy(),
-            q_index=joint_names.index(frame.joint.name) if jtype != "fixed" else -1,
+            q_index=int(master[c]) if c >= 0 else -1,
+            mult=float(mult[c]) if c >= 0 else 1.0,
+            offset=float(off[c]) if c >= 0 else 0.0,
         ))
     return frames
 
@@ -354,7 +660,8 @@ class _FusedFK:
     """Forward kinematics of selected frames, fused from a pk chain.
 
     Fixed joints are folded into constants, so the chain reduces to its moving joints ("nodes").
-    Node k has parent node p(k) (0 = base), coordinate ``theta = q[..., i_k]`` and a constant
+    Node k has parent node p(k) (0 = base), coordinate ``theta = m_k q[..., i_k] + o_k``
+    (``m_k = 1, o_k = 0`` but for mimic joints) and a constant
     transform ``C_k`` from its parent's frame to the joint; its frame is
     ``T_k = T_p(k) C_k M_k(theta)`` with ``M_k`` the joint motion: a rotation about the unit axis
     ``a`` (Rodrigues: ``I + sin(theta) K + (1 - cos(theta)) K^2``, ``K = [a]_x``) or a translation
@@ -386,8 +693,8 @@ class _FusedFK:
             if f["type"] == "fixed":
                 node_of[i], E[i] = p_node, E_p @ f["static"]
             else:
-                nodes.append(dict(parent=p_node, C=E_p @ f["static"], type=f["type"],
-                                  axis=f["axis"], q_index=f["q_index"]))
+                nodes.append(dict(parent=p_node, C=E_p @ f["static"], type=f["type"], axis=f["axis"],
+                                  q_index=f["q_index"], mult=f["mult"], offset=f["offset"]))
                 node_of[i], E[i] = len(nodes) - 1, np.eye(4)
         target_idx = [index[t] for t in targets]
         # Keep only nodes on the path of some target (the ancestors of sphere-carrying links).
@@ -401,6 +708,12 @@ class _FusedFK:
         renum = {0: 0, **{k: j + 1 for j, k in enumerate(kept)}}
         self.parent = [renum[nodes[k]["parent"]] for k in kept]
         self.q_index = np.array([nodes[k]["q_index"] for k in kept], dtype=np.int64)
+        mult = np.array([nodes[k]["mult"] for k in kept], dtype=np.float64)
+        offset = np.array([nodes[k]["offset"] for k in kept], dtype=np.float64)
+        # Plain joints skip the affine map, so arms without mimic joints evaluate exactly as before.
+        self.has_mimic = bool(np.any(mult != 1.0) or np.any(offset != 0.0))
+        # Rigid body of each target: its node (0 = the base's body), renumbered over kept nodes.
+        self.body_of_target = [renum[node_of[i]] for i in target_idx]
         K = len(kept)
         W = np.zeros((K, 3, 11))
         for j, k in enumerate(kept):
@@ -428,7 +741,7 @@ class _FusedFK:
                 n = renum[node_of[i]]
                 out[4 * n: 4 * n + 4, j] = E[i] @ np.r_[points[j], 1.0]  # offset in its node's frame
         self.num_nodes, self.num_out, self.is_points = K, n_out, points is not None
-        self._consts_np = dict(W=W, out=out)
+        self._consts_np = dict(W=W, out=out, mult=mult[:, None], offset=offset[:, None])
         self._cache: dict[tuple[torch.dtype, torch.device], dict[str, torch.Tensor]] = {}
 
     def _consts(self, like: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -442,6 +755,8 @@ class _FusedFK:
                 outT=as_t(self._consts_np["out"].T),  # (outputs, 4(K+1))
                 base=as_t(np.eye(3, 4)[:, :, None]),  # (3, 4, 1)
                 q_index=torch.as_tensor(self.q_index, device=like.device),
+                mult=as_t(self._consts_np["mult"]),  # (K, 1)
+                offset=as_t(self._consts_np["offset"]),  # (K, 1)
             )
             self._cache[key] = c
         return c
@@ -456,6 +771,8 @@ class _FusedFK:
         blocks = [c["base"].expand(3, 4, M)]
         if self.num_nodes:
             theta = q.index_select(-1, c["q_index"]).t().contiguous()  # (K, M)
+            if self.has_mimic:
+                theta = torch.addcmul(c["offset"], c["mult"], theta)
             sin, vers = torch.sin(theta), 1.0 - torch.cos(theta)
             Rs, ts = [None], [None]
             for k, p in enumerate(self.parent):
