@@ -164,8 +164,8 @@ def fit_spheres(
 
     Algorithm (for the mesh parts; an exact ``<sphere>`` element is its own sphere):
 
-    1. Subdivide the surface triangles to a bounded edge length and sample the solid's interior
-       (the mesh where watertight, else its convex hull).
+    1. Subdivide the surface triangles to a bounded edge length and fill the solid (the mesh where
+       watertight, else its convex hull) with the centres of a voxel grid.
     2. For k = 1, 2, ...: k-means of the interior samples gives k centres deep inside the
        geometry; every triangle goes to the centre nearest to its farthest vertex; each centre is
        moved towards the minimax centre of its triangles' vertices (a few assignment rounds).
@@ -183,8 +183,9 @@ def fit_spheres(
         tolerance: allowed distance (m) from the surface to the union of spheres.
         max_spheres: at most this many spheres.
         min_improvement: relative decrease of the union volume that justifies one more sphere.
-        interior_samples: interior points for the k-means.
-        seed: seed of every random choice (the result is deterministic).
+        interior_samples: about this many interior points for the k-means.
+        seed: seed of every random choice: the same parts and settings give the same spheres, bit
+            for bit, in any process.
 
     Returns:
         (k, 4) float64 rows ``[x, y, z, r]``, ``1 <= k <= max_spheres`` (k = 0 without parts).
@@ -327,7 +328,15 @@ def _bisect(tri: np.ndarray, max_edge: float) -> np.ndarray:
 
 
 def _interior_points(meshes, n, rng) -> np.ndarray:
-    """About ``n`` points uniformly inside the solids (convex hulls where a mesh is not closed)."""
+    """About ``n`` points filling the solids (convex hulls where a mesh is not closed), split by volume.
+
+    The points are the centres of the filled cells of a voxel grid of pitch ``(V / n_part)^(1/3)``
+    (the cells on the surface, then everything they enclose), not rejection samples: trimesh's
+    point-in-mesh test retries ambiguous rays in a direction drawn from an unseeded generator, so
+    rejection sampling made the fit differ between fresh processes, and its answer also depends on
+    the ray backend installed (embree or not).  The voxel fill has no randomness; ``rng`` (seeded)
+    only thins grids that came out much larger than asked for.
+    """
     solids, vols = [], []
     for m in meshes:
         solid = m if m.is_volume else None
@@ -346,16 +355,11 @@ def _interior_points(meshes, n, rng) -> np.ndarray:
             points.append(np.asarray(m.vertices, dtype=np.float64))
             continue
         want = max(64, int(round(n * vol / total)))
-        lo, hi = solid.bounds
-        got, found = 0, []
-        for _ in range(30):
-            cand = rng.uniform(lo, hi, size=(max(256, 2 * want), 3))
-            inside = cand[solid.contains(cand)]
-            found.append(inside)
-            got += len(inside)
-            if got >= want:
-                break
-        pts = np.concatenate(found)[:want]
+        # Floor on the pitch: a thin plate's surface cells would otherwise number in the millions.
+        pitch = max((vol / want) ** (1.0 / 3.0), float(np.linalg.norm(solid.extents)) / 200.0)
+        pts = np.asarray(solid.voxelized(pitch).fill().points, dtype=np.float64)
+        if len(pts) > 2 * want:
+            pts = pts[np.sort(rng.choice(len(pts), size=want, replace=False))]
         if len(pts) == 0:
             pts = np.asarray(solid.vertices, dtype=np.float64)
         points.append(pts)
