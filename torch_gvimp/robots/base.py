@@ -10,7 +10,17 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import math
+
 import torch
+
+LIMIT_TOLERANCE = 1e-4
+"""How far (rad or m) a start or goal may lie outside a joint limit and still be clamped onto it.
+
+Configurations from other tools (a MoveIt request, a file written with fewer digits) often sit a
+rounding error outside a limit: -3.1415926 for a limit of -3.14159.  Within this tolerance
+:meth:`Robot.clamp_to_limits` moves them onto the limit; further outside stays an error.
+"""
 
 
 class Robot:
@@ -93,6 +103,61 @@ class Robot:
             cached = self._radii.to(dtype=like.dtype, device=like.device)
             self._radii_cache[key] = cached
         return cached
+
+    def clamp_to_limits(
+        self, q, tol: float = LIMIT_TOLERANCE, what: str = "configuration"
+    ) -> tuple[torch.Tensor, str | None]:
+        """Clamp ``q`` onto the joint limits where it lies at most ``tol`` outside them.
+
+        ``q_i <- min(max(q_i, lower_i), upper_i)`` for every coordinate with
+        ``lower_i - tol <= q_i <= upper_i + tol``; a coordinate further outside (or not finite)
+        raises a ValueError naming the joint, its value, the limit and the tolerance.
+
+        Args:
+            q: (..., n) configurations (a start, a goal, or a batch of them).
+            tol: the tolerance, >= 0 (rad or m; default :data:`LIMIT_TOLERANCE`).
+            what: how the messages call ``q`` (e.g. ``"start"``, ``"goal"``).
+
+        Returns:
+            ``(q_clamped (..., n) in q's dtype/device, note)``: ``note`` is one line saying which
+            joints were clamped and by how much, or None when nothing moved.
+
+        Example:
+            >>> import torch
+            >>> from torch_gvimp.robots import PointRobot
+            >>> PointRobot(dim=2, radius=1.0).clamp_to_limits(torch.zeros(2))
+            (tensor([0., 0.]), None)
+        """
+        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
+            raise ValueError(f"clamp_to_limits: tol must be a finite number >= 0, got {tol!r}")
+        q = self._check_q(q)
+        flat = q.detach().to(device="cpu", dtype=torch.float64).reshape(-1, self.dof)
+        bad = ~torch.isfinite(flat)
+        if bool(bad.any()):
+            i = int(bad.nonzero()[0, 1])
+            raise ValueError(f"{what}: joint '{self.joint_names[i]}' is {float(flat[bad][0])}, not a finite number")
+        if self._joint_limits is None:
+            return q, None
+        lower, upper = self._joint_limits
+        below, above = lower - flat, flat - upper  # (M, n) distance outside each end
+        outside = torch.maximum(below, above)
+        worst = outside.max(0).values  # (n,)
+        for i in range(self.dof):
+            if worst[i] > tol:
+                m = int(outside[:, i].argmax())
+                v = float(flat[m, i])
+                side, limit = ("lower", float(lower[i])) if below[m, i] > 0 else ("upper", float(upper[i]))
+                raise ValueError(
+                    f"{what}: joint '{self.joint_names[i]}' = {v!r} is {float(worst[i]):.3g} outside its "
+                    f"{side} limit {limit!r} (more than the tolerance {tol:g}); give a value within "
+                    f"[{float(lower[i])!r}, {float(upper[i])!r}]"
+                )
+        moved = [i for i in range(self.dof) if worst[i] > 0]
+        if not moved:
+            return q, None
+        clamped = torch.minimum(torch.maximum(q, lower.to(q)), upper.to(q))
+        parts = ", ".join(f"'{self.joint_names[i]}' by {float(worst[i]):.2g}" for i in moved)
+        return clamped, f"{what}: clamped onto the joint limits (within the tolerance {tol:g}): {parts}"
 
     # ------------------------------------------------------------------ helpers
     def _check_q(self, q) -> torch.Tensor:
