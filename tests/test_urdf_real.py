@@ -258,6 +258,10 @@ def test_locked_joint_errors():
     for locked, message in cases:
         with pytest.raises(ValueError, match=message):
             URDFRobot(PANDA, spheres=spheres, end_link="panda_link8", locked_joints=locked)
+    with pytest.raises(ValueError, match=r"no moving joint on the chain panda_link7 -> panda_hand to plan"):
+        URDFRobot(PANDA, spheres=spheres, base_link="panda_link7", end_link="panda_hand")
+    with pytest.raises(ValueError, match=r"locked_joints must be a mapping"):
+        URDFRobot(PANDA, spheres=spheres, locked_joints=[("panda_finger_joint1", 0.0)])
 
 
 # --------------------------------------------------------------------------- loading real arms

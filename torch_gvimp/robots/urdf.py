@@ -1,20 +1,23 @@
-"""URDF arms: pytorch-kinematics for the chain, yourdfpy + trimesh for the geometry, a fused FK.
+"""URDF arms: yourdfpy for the model, pytorch-kinematics for the chain, trimesh for the geometry, a fused FK.
 
-pytorch-kinematics (pk) parses the URDF and is the source of truth for the kinematic structure:
-the tree of frames, joint types, axes and the order of the joints in ``q``.  Its generic forward
-pass builds a 4x4 transform for every frame and is the bottleneck when a planner evaluates
-10^4-10^5 configurations per iteration, so :class:`URDFRobot` evaluates the same chain fused for the
-sphere model (:class:`_FusedFK`): fixed joints are folded into constants, each moving joint's
-local rotation is an affine function of ``(sin q, 1 - cos q)`` with constant 3x3 coefficients,
-and only the frames that carry spheres (and their ancestors) are composed.
+yourdfpy parses the URDF (origins in float64, the specification's default axis x).  From its
+joints :class:`URDFRobot` derives the planning group (the moving joints on ``base_link ->
+end_link``), the locked joints (every other moving joint, at a constant) and the mimic joints
+(``theta = multiplier * theta_master + offset``), and builds a pytorch-kinematics (pk) chain of the
+*whole* tree rooted at ``base_link``, in float64: locked joints become fixed joints at their value,
+the joints between the URDF's root and ``base_link`` are reversed, and the chain's joint
+parameters are the planning joints and the mimics that follow them (:meth:`URDFRobot.chain_q`).
 
-Two details of pk's URDF parser are corrected before the chain is used:
+pk's generic forward pass builds a 4x4 transform for every frame and is the bottleneck when a
+planner evaluates 10^4-10^5 configurations per iteration, so :class:`URDFRobot` evaluates the same
+chain fused for the sphere model (:class:`_FusedFK`): fixed joints are folded into constants, each
+moving joint's local rotation is an affine function of ``(sin theta, 1 - cos theta)`` with
+constant 3x3 coefficients, and only the frames that carry spheres (and their ancestors) are
+composed.  Tests hold it equal to pk's FK and to yourdfpy's to 1e-10 in float64.
 
-* it rounds joint origins to float32 (``rpy`` is converted in float32), which limits any float64
-  FK to ~1e-7; the origins are re-read in float64 from the URDF (via yourdfpy) and the pk chain
-  is rebuilt in float64 from those frames, so pk's own ``forward_kinematics`` and the fused FK
-  agree to rounding error (a test holds them equal to 1e-10);
-* it defaults a missing ``<axis>`` to z, the URDF specification to x; the specification wins.
+The chain is built from yourdfpy's joints rather than by pk's own URDF parser, which rounds joint
+origins to float32 (limiting any float64 FK to ~1e-7), defaults a missing ``<axis>`` to z (the
+specification says x), and knows nothing of mimic joints (it would give a mimic its own coordinate).
 """
 
 from __future__ import annotations
@@ -159,6 +162,12 @@ class URDFRobot(Robot):
         self.link_parent.update({j.child: j.parent for j in joints.values()})
         base = root_link if base_link is None else base_link
         planning = self._planning_joints(joints, by_child, base, end_link)
+        if not planning:
+            where = f"on the chain {base} -> {end_link}" if end_link else f"below {base}"
+            raise ValueError(
+                f"{path.name}: no moving joint {where} to plan with (mimic joints follow others, "
+                "wheels are locked); choose base_link/end_link around the joints to plan"
+            )
         values = self._locked_values(joints, planning, dict(locked_joints or {}), base, end_link)
         self.locked_joints: dict[str, float] = values
         self.mimic_joints: dict[str, tuple[str, float, float]] = {
@@ -217,8 +226,7 @@ class URDFRobot(Robot):
         if values:
             shown = ", ".join(f"{k}={v:.6g}" for k, v in list(values.items())[:8])
             more = f" and {len(values) - 8} more" if len(values) > 8 else ""
-            followers = sorted(m for m, (src, _, _) in self.mimic_joints.items()
-                               if joints[m].type != "fixed" and coords[m][0] is None)
+            followers = sorted(m for m in self.mimic_joints if coords[m][0] is None)
             tail = f" (mimic joints {followers} follow them)" if followers else ""
             warnings.warn(
                 f"{path.name}: {self.dof} planning joints {joint_names}; locked {len(values)} joint(s) "
