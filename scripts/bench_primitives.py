@@ -3,13 +3,14 @@
 The batch is 4 seeds × 14 nodes × 25 states × 60 spheres = 84,000 points (as in a WAM/Panda plan)
 around a table scene of ~20 primitives (boxes, cylinders, capsules, spheres, a cone). Both fields
 are timed in the same process, in float32 and float64, without autograd (the GVI quadrature
-path) and with a backward pass (the GPMP2 path). Run: python scripts/bench_primitives.py
+path) and with a backward pass (the GPMP2 path). Run from the repository root: PYTHONPATH=. python scripts/bench_primitives.py
 """
 import math
 import time
 
 import torch
 
+from torch_gvimp.sdf import primitives as prims
 from torch_gvimp.sdf.primitives import Box, Capsule, Cone, Cylinder, PrimitiveSDF, Sphere, rotation_from_rpy
 
 
@@ -64,6 +65,15 @@ def main():
         t_gb = timeit(lambda: gd(q).sum().backward(), reps=5)
         print(f"{str(dt):14s} values: primitives {t_p:7.2f} ms, grid {t_g:7.2f} ms | "
               f"value+backward: primitives {t_pb:7.2f} ms, grid {t_gb:7.2f} ms")
+        # the torch path alone (what a GPU runs), on this CPU
+        kernel = prims._kernel_usable
+        prims._kernel_usable = lambda points: False
+        try:
+            t_t = timeit(lambda: sdf(p), reps=5)
+            t_tb = timeit(lambda: sdf(q).sum().backward(), reps=3)
+        finally:
+            prims._kernel_usable = kernel
+        print(f"{'':14s} torch path: values {t_t:7.2f} ms, value+backward {t_tb:7.2f} ms")
 
 
 if __name__ == "__main__":

@@ -241,6 +241,23 @@ def test_kernel_and_torch_paths_agree_with_gradients(monkeypatch):
     torch.testing.assert_close(g_kernel.norm(dim=-1), torch.ones(4000, dtype=F64), atol=1e-9, rtol=0)
 
 
+def test_value_and_grad_equals_torch_autograd(monkeypatch):
+    """value_and_grad (the kernel's analytic gradient where numba is there) against autograd
+    through the torch operations."""
+    sdf = PrimitiveSDF(scene())
+    rng = np.random.default_rng(6)
+    p = torch.as_tensor(rng.uniform(-1.3, 1.3, (4, 500, 3)))
+    value, grad = sdf.value_and_grad(p)
+    monkeypatch.setattr(prims, "_kernel_usable", lambda points: False)
+    q = p.clone().requires_grad_(True)
+    want_value = sdf(q)
+    (want_grad,) = torch.autograd.grad(want_value.sum(), q)
+    assert value.shape == (4, 500) and grad.shape == (4, 500, 3)
+    torch.testing.assert_close(value, want_value.detach(), atol=1e-12, rtol=0)
+    torch.testing.assert_close(grad, want_grad, atol=1e-9, rtol=0)
+    torch.testing.assert_close(sdf.value_and_grad(p)[1], want_grad, atol=1e-9, rtol=0)   # the torch branch
+
+
 def test_leading_shape_nan_and_float32(backend):
     sdf = PrimitiveSDF(scene())
     rng = np.random.default_rng(3)

@@ -53,8 +53,10 @@ __all__ = [
 
 #: how far a given rotation may be from orthonormal (‖RᵀR − I‖_max) before it is refused
 ROTATION_TOLERANCE = 1e-6
-#: point × primitive pairs per chunk of the torch evaluation (keeps temporaries in cache)
-_PAIRS_PER_CHUNK = 1 << 16
+#: point × primitive pairs per chunk of the torch evaluation: small on a CPU (temporaries stay in
+#: cache), large on a GPU (few kernel launches)
+_PAIRS_PER_CHUNK = {"cpu": 1 << 16}
+_PAIRS_PER_CHUNK_GPU = 1 << 23
 
 
 # ---------------------------------------------------------------------------------------------
@@ -162,11 +164,14 @@ def _vector(value, name, kind, length=None):
     try:
         arr = np.asarray(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
-        raise ValueError(f"{kind}.{name} must be a list of numbers; got {value!r}.") from None
+        raise ValueError(f"{kind}.{name} must be a list of numbers; got {value!r}. Fix: e.g. (0.1, 0.2, 0.3).") from None
     if length is not None and len(arr) != length:
-        raise ValueError(f"{kind}.{name} needs {length} numbers; got {len(arr)} ({arr.tolist()}).")
+        raise ValueError(
+            f"{kind}.{name} needs {length} numbers, one per coordinate of the position; got {len(arr)} "
+            f"({arr.tolist()}). Fix: a 2-D {kind.lower()} needs a 2-D position, e.g. position=(0, 0); a 3-D one 3 of each."
+        )
     if not np.isfinite(arr).all():
-        raise ValueError(f"{kind}.{name} must be finite; got {arr.tolist()}.")
+        raise ValueError(f"{kind}.{name} must be finite; got {arr.tolist()}. Fix: replace the NaN/inf entries.")
     return tuple(float(v) for v in arr)
 
 
@@ -211,7 +216,8 @@ class _Posed:
         pos = _vector(self.position, "position", kind)
         if len(pos) not in self._dims:
             want = " or ".join(map(str, self._dims))
-            raise ValueError(f"{kind}.position needs {want} coordinates; got {len(pos)} ({list(pos)}).")
+            raise ValueError(f"{kind}.position needs {want} coordinates; got {len(pos)} ({list(pos)}). "
+                             f"Fix: {'cylinders, capsules and cones are 3-D only' if self._dims == (3,) else 'give x, y(, z)'}.")
         object.__setattr__(self, "position", pos)
         object.__setattr__(self, "rotation", _rotation(self.rotation, len(pos), kind))
 
@@ -252,7 +258,10 @@ class Box(_Posed):
 
 @dataclass(frozen=True)
 class Sphere(_Posed):
-    """Ball of ``radius`` about ``position`` (a circle for a 2-D position): ``sdf = ‖p − position‖ − r``."""
+    """Ball of ``radius`` about ``position`` (a circle for a 2-D position): ``sdf = ‖p − position‖ − r``.
+
+    ``rotation`` does not change the distance; it is kept so that every primitive has a full pose.
+    """
 
     radius: float
     position: tuple = (0.0, 0.0, 0.0)
@@ -472,13 +481,16 @@ class PrimitiveSDF:
         return len(self._primitives)
 
     def __repr__(self):
-        counts = ", ".join(f"{len(range(*s.indices(len(self))))} {k.__name__.lower()}"
+        counts = ", ".join(f"{s.stop - s.start} {k.__name__.lower()}"
                            for s, k in zip(self._slices, _KINDS) if s.stop > s.start)
         return f"PrimitiveSDF({self._dim}-D: {counts})"
 
     @property
     def bounds(self):
         """(lo, hi): (d,) float64 corners of the smallest axis-aligned box holding every primitive.
+
+        A property, as :attr:`SDFGrid.bounds <torch_gvimp.sdf.SDFGrid.bounds>` is (code that
+        reads ``sdf.bounds`` works with both); pad it to size a grid for :meth:`to_grid`.
 
         Per primitive, with ``a = R e_z`` its axis and ``√(1 − aᵢ²)`` the half extent along world
         axis i of a unit disc normal to ``a``: box ``|R| s/2``; sphere ``r``; cylinder
@@ -562,10 +574,42 @@ class PrimitiveSDF:
         if _kernel_usable(flat):
             return _KernelDistance.apply(flat, tables, d).reshape(lead)
         M, K = flat.shape[0], len(self._kind)
-        step = max(1, _PAIRS_PER_CHUNK // K)
+        step = max(1, _PAIRS_PER_CHUNK.get(flat.device.type, _PAIRS_PER_CHUNK_GPU) // K)
         if M <= step:
             return self._torch(flat, tables).reshape(lead)
         return torch.cat([self._torch(flat[i:i + step], tables) for i in range(0, M, step)]).reshape(lead)
+
+    def value_and_grad(self, points):
+        """Signed distance and its gradient w.r.t. the points (as :meth:`SDFGrid.value_and_grad`).
+
+        Outside a primitive the gradient is the unit vector from its closest surface point, inside
+        the outward normal of its nearest face; of the union, that of the minimising primitive.
+
+        Args:
+            points: (..., d) query points.
+
+        Returns:
+            values: (...,) signed distances; gradient: (..., d) their gradient w.r.t. the points
+            (no graph through it).
+        """
+        if not isinstance(points, torch.Tensor):
+            points = torch.as_tensor(np.asarray(points, dtype=np.float64))
+        if not points.is_floating_point():
+            points = points.to(torch.float64)
+        d = self._dim
+        if points.dim() == 0 or points.shape[-1] != d:
+            self(points)                                   # raises the shape error
+        flat = points.detach().reshape(-1, d)
+        if _kernel_usable(flat):
+            from . import _primitive_kernels
+            value, grad = _primitive_kernels.evaluate(flat, self._tables(flat.dtype, flat.device), d, want_grad=True)
+        else:
+            with torch.enable_grad():
+                x = flat.clone().requires_grad_(True)
+                value = self(x)
+                (grad,) = torch.autograd.grad(value.sum(), x)
+            value = value.detach()
+        return value.reshape(points.shape[:-1]), grad.reshape(points.shape)
 
     def _torch(self, p, tb):
         """(M,) distances of points (M, d) by torch operations (any device, differentiable)."""
