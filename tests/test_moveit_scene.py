@@ -270,3 +270,22 @@ def test_top_level_errors(tmp_path):
 def test_docstring_examples(module):
     result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
     assert result.failed == 0 and result.attempted > 0
+
+
+def test_example_scene_plans_for_the_wam():
+    """The example scene loads and plans: the shipped WAM (base at the origin of `world`) moves its
+    hand between two sides of the table; the straight line in joint space goes through the scene,
+    the plan clears it on the exact primitive distances at every support state."""
+    import torch_gvimp as tg
+
+    sdf = PrimitiveSDF(load_planning_scene(EXAMPLE).primitives)
+    robot = tg.robots.load("wam")
+    start = torch.tensor([1.094, 1.428, -2.423, 0.962, -4.542, -0.92, 2.087], dtype=torch.float64)
+    goal = torch.tensor([-1.056, 1.099, -0.811, -0.189, 0.298, 0.511, -0.84], dtype=torch.float64)
+    desk = tg.scenes.load("wam_desk")                  # the WAM's reference settings
+    problem = tg.Problem(robot, sdf, start, goal, **desk.problem)
+    assert float(problem.clearance(problem.straight_line())[0]) < -0.05
+    result = desk.make_planner().solve(problem)
+    q = result.mean[0, :, :7]
+    clearance = sdf(robot.sphere_centers(q)) - robot.sphere_radii(q)
+    assert bool(result.collision_free[0]) and float(clearance.min()) > 0
