@@ -43,6 +43,10 @@ def timeit(fn, reps=20):
 
 
 def main():
+    import argparse
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (the planner uses 1 for small CPU problems)")
+    torch.set_num_threads(parser.parse_args().threads)
     sdf = table_scene()
     lo, hi = sdf.bounds
     lo, hi = lo - 0.5, hi + 0.5
