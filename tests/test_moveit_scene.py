@@ -165,7 +165,7 @@ def test_operations_in_order():
         {"id": "table", "header": {"frame_id": "world"}, "pose": {"position": {"x": 1.0}}, "operation": "append",
          "primitives": [{"type": "sphere", "dimensions": [0.2]}], "primitive_poses": [{"position": {"z": 1.0}}]},
         {"id": "table", "header": {"frame_id": "world"}, "pose": {"position": {"x": 2.0, "y": 1.0}}, "operation": 3},
-        {"id": "can", "operation": "remove"},
+        {"id": "can", "operation": "b'\\x01'"},                                  # remove, as ros2 echo prints it
         obj(id="box2", primitives=[{"type": "box", "dimensions": [1, 1, 1]}]),
         obj(id="box2", primitives=[{"type": "box", "dimensions": [2, 2, 2]}]),     # add again: replaces
     ])
@@ -175,6 +175,9 @@ def test_operations_in_order():
     assert box2.size == (2.0, 2.0, 2.0)
     assert any("added again" in n for n in scene.notes)
     assert read_planning_scene([obj(id="a"), obj(id="b"), {"id": "", "operation": 1}]).primitives == ()
+    moved = read_planning_scene([obj(id="a"), obj(id="a", operation="move", pose={"position": {"z": 1.0}})])
+    assert moved.primitives[0].position == (0.0, 0.0, 1.0) and moved.primitives[0].size == (0.1, 0.2, 0.3)
+    assert any("ignores the shapes it lists" in n for n in moved.notes)
 
 
 def test_inline_mesh():

@@ -36,7 +36,8 @@ Conventions (MoveIt's):
   ``header.frame_id``, or ``world``). An object in another frame is placed through the scene's
   ``fixed_frame_transforms`` (``geometry_msgs/TransformStamped``: ``header.frame_id`` the parent,
   ``child_frame_id``, ``transform {translation, rotation}``), chained as far as needed.
-- ``operation`` is applied in list order: ``add`` replaces an object of the same id, ``append``
+- ``operation`` (a name, a number, or the ``b'\\x00'`` form ``ros2 topic echo`` prints) is applied in
+  list order: ``add`` replaces an object of the same id, ``append``
   adds shapes to it, ``move`` moves it rigidly to the new ``pose``, ``remove`` deletes it (an empty
   id removes every object).
 - Meshes are supported in MoveIt's inline form, ``{vertices: [{x, y, z}, ...], triangles:
@@ -55,6 +56,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -283,6 +285,9 @@ def _operation(value, where):
         return value.strip().lower()
     if isinstance(value, int) and not isinstance(value, bool) and value in _OPERATION_BY_NUMBER:
         return _OPERATION_BY_NUMBER[value]
+    # `ros2 topic echo` prints the message's byte field as a Python bytes literal, e.g. b'\x00'
+    if isinstance(value, str) and re.fullmatch(r"b'\\x0[0-3]'", value.strip()):
+        return _OPERATION_BY_NUMBER[int(value.strip()[-2])]
     where.fail("operation", f"unknown operation {value!r}", "use add (0), remove (1), append (2) or move (3)")
 
 
@@ -404,6 +409,9 @@ def read_planning_scene(data, frame_id: str | None = None) -> PlanningScene:
             entry["shapes"] = [(name, dims, delta @ T) for name, dims, T in entry["shapes"]]
             for mesh in entry["meshes"]:
                 mesh.apply_transform(delta)
+            if obj.get("primitives") or obj.get("meshes"):
+                notes.append(f"{where.path()}: move of {oid!r} ignores the shapes it lists (as MoveIt does); "
+                             "use append to add shapes")
             continue
         prims = obj.get("primitives") or []
         meshes = obj.get("meshes") or []
