@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     planner = scene.make_planner()
     rule = planner.rule_for(problem)
     gen = torch.Generator().manual_seed(0)
-    mean = tg.gvi.initial_means(problem, args.batch, generator=gen)
+    mean = tg.seeds.line_and_bridges(problem, args.batch, generator=gen)
     prec = tg.BlockTridiag.identity(args.batch, problem.n_states, problem.state_dim, planner.init_precision,
                                     dtype=dtype, device=problem.device)
     ev = evaluate(problem.repeat(args.batch), mean, prec, planner.temperature, rule)

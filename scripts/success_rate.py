@@ -15,7 +15,7 @@ Planners. Each problem is planned with the library defaults for the robot
 (:mod:`torch_gvimp.defaults`): GVI-MP through :func:`~torch_gvimp.defaults.plan_with_defaults`
 with 1 seed and with K seeds (K = ``default_seeds``, or ``--seeds``), and GPMP2 (its defaults, on
 the same factor graph) with 1 and with K seeds from the same initial means
-(:func:`torch_gvimp.gvi.initial_means` with the same generator seed). The K-seed plan that is
+(:func:`torch_gvimp.seeds.line_and_bridges` with the same generator seed). The K-seed plan that is
 judged is the one the planner itself would hand out: for GVI-MP the lowest total objective V
 (``PlanResult.best()``; see ``plan_with_defaults`` for the exact rule), for GPMP2 the lowest MAP
 cost.
@@ -168,16 +168,16 @@ def run_gvi(problem, K: int, gen_seed: int, strategy=None):
     else:
         res = strategy(problem, K, gen)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    b = res.settings.get("best_index", res.best())
+    b = res.best_index
     return res.mean[b:b + 1], wall, cpu, bool(res.collision_free[b]), res
 
 
 def run_gpmp2(problem, K: int, gen_seed: int, solver=None):
     """GPMP2 with K seeds (the initial means GVI-MP starts from); the lowest MAP cost is selected."""
     gen = torch.Generator().manual_seed(gen_seed)
-    solver = solver or tg.GPMP2(**tgd.gpmp2_defaults(problem.robot))
+    solver = solver or tg.GPMP2()
     t0, c0 = time.perf_counter(), time.process_time()    # the seeds' construction is timed for both
-    res = solver.solve(problem, init_mean=tgd.initial_seeds(problem, K, gen))
+    res = solver.solve(problem, init_mean=tg.seeds.for_strategy(problem, K, gen))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     b = int(torch.argmin(res.costs["total"]))
     return res.mean[b:b + 1], wall, cpu, bool(res.collision_free[b]), res

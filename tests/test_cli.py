@@ -18,7 +18,7 @@ import pytest
 import torch
 
 import torch_gvimp as tg
-from torch_gvimp import cli, explore, problem_file
+from torch_gvimp import cli, explore, problem_file, seeds, workflow
 from torch_gvimp.io import load_result
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -111,7 +111,7 @@ def test_seeds_on_narrow_gap_give_distinct_ranked_solutions(tmp_path):
     assert len(sols) >= 2
     # the default strategy (plan_with_defaults): the plan it hands out first, then the plans that pass
     # its own check, then the others, each by total objective
-    assert sols[0]["index"] == summary["settings"]["best_index"] and sols[0]["own_check"] == summary["passed"]
+    assert sols[0]["index"] == summary["report"]["best_index"] and sols[0]["own_check"] == summary["passed"]
     keys = [(not s["own_check"], s["costs"]["total"]) for s in sols[1:]]
     assert keys == sorted(keys)
     assert [s["rank"] for s in sols] == list(range(1, len(sols) + 1))
@@ -358,17 +358,17 @@ def test_mesh_obstacle_in_a_3d_scene(tmp_path):
 
 def test_initial_means_mix_kinds_and_keep_the_boundaries():
     problem = tg.scenes.load("narrow_gap").make_problem(0)
-    x = explore.initial_means(problem, 7, torch.Generator().manual_seed(3))
-    assert explore.init_kinds(7) == ["line", "bridge", "bridge", "bridge", "via", "via", "via"]
+    x = seeds.mixed(problem, 7, torch.Generator().manual_seed(3))
+    assert seeds.init_kinds(7) == ["line", "bridge", "bridge", "bridge", "via", "via", "via"]
     assert x.shape == (7, 15, 4)
     assert torch.equal(x[0], problem.straight_line()[0])
     assert torch.allclose(x[:, 0, :2], problem.start_state[:, :2].expand(7, -1), atol=0.05)
     assert torch.allclose(x[:, -1, :2], problem.goal_state[:, :2].expand(7, -1), atol=0.05)
-    lo, hi = explore.sample_bounds(problem)
+    lo, hi = seeds.sample_bounds(problem)
     assert torch.allclose(lo, torch.tensor([-18.5, -8.5], dtype=torch.float64))
     # a via-point path passes through its via-point and has GP-smooth (finite-difference-consistent) velocities
     via = torch.tensor([[12.0, 5.0]], dtype=torch.float64)
-    y = explore.via_point_means(problem, via, 7)[0]
+    y = seeds.via_point_means(problem, via, 7)[0]
     assert torch.allclose(y[7, :2], via[0], atol=0.05)
     fd = (y[2:, :2] - y[:-2, :2]) / (2 * problem.dt)
     assert (fd - y[1:-1, 2:]).abs().max() < 0.3 * y[:, 2:].abs().max()
@@ -376,7 +376,7 @@ def test_initial_means_mix_kinds_and_keep_the_boundaries():
 
 def test_rank_groups_identical_plans_and_orders_by_total():
     problem = tg.scenes.load("narrow_gap").make_problem(0)
-    init = explore.initial_means(problem, 3, torch.Generator().manual_seed(0))
+    init = seeds.mixed(problem, 3, torch.Generator().manual_seed(0))
     r = tg.GVIPlanner(iterations=2).solve(problem, init_mean=init[[0, 2, 0]])
     assert torch.equal(r.mean[0], r.mean[2])
     sols = explore.rank(r, threshold=0.5)
@@ -453,20 +453,20 @@ def test_wam_desk_without_flags_is_what_the_success_rate_benchmark_measures(monk
 
     monkeypatch.setattr(tgd, "plan_with_defaults", fake)
     with pytest.raises(Stop):
-        setup.solve()
+        workflow.solve(setup)
     assert seen["problem"] is setup.problem and seen["planner"] is setup.planner and seen["seeds"] == 4
     assert seen["strategy"] == tgd.strategy_defaults("wam")
-    assert torch.equal(seen["init_mean"], tgd.initial_seeds(setup.problem, 4, torch.Generator().manual_seed(0)))
+    assert torch.equal(seen["init_mean"], seeds.for_strategy(setup.problem, 4, torch.Generator().manual_seed(0)))
 
 
 def test_setup_solve_equals_plan_with_defaults_called_directly():
     from torch_gvimp import defaults as tgd
     setup = problem_file.load(None, {"scene": "narrow_gap", "seeds": 2, "planner.iterations": 3})
-    r = setup.solve()
+    r = workflow.solve(setup)
     ref = tgd.plan_with_defaults(setup.problem, seeds=2, planner=setup.planner, generator=torch.Generator().manual_seed(0))
     assert torch.equal(r.mean, ref.mean)
-    assert r.settings["best_index"] == ref.settings["best_index"]
-    assert [s["stage"] for s in r.settings["stages"]] == [s["stage"] for s in ref.settings["stages"]]
+    assert r.report.best_index == ref.report.best_index
+    assert [s.stage for s in r.report.stages] == [s.stage for s in ref.report.stages]
     assert r.problem is setup.problem                                  # the problem the spec rebuilds
 
 
@@ -476,7 +476,7 @@ def test_default_cli_plan_runs_plan_with_defaults(tmp_path, capsys, monkeypatch)
     assert cli.main(["plan", "--scene", "narrow_gap", "--iterations", "3", "--out", "d.npz", "--quiet"]) == 0
     out = flat(capsys.readouterr().out)
     summary = json.loads((tmp_path / "d.json").read_text())
-    st = summary["settings"]
+    st = summary["report"]
     stages = st["stages"]
     assert stages[0]["stage"] == "plan 0" and stages[0]["iterations"] == 3
     assert "Stages of torch_gvimp.defaults.plan_with_defaults: plan 0 (3 it" in out
@@ -500,7 +500,7 @@ def test_strategy_plain_is_the_single_batched_solve(tmp_path, capsys, monkeypatc
     assert "Stages" not in out and "own check" not in out
     summary = json.loads((tmp_path / "p.json").read_text())
     assert summary["problem"]["strategy"] == "plain"
-    assert "stages" not in summary["settings"] and "passed" not in summary
+    assert summary["report"] is None and "passed" not in summary
     assert summary["batch"] == 1 and summary["iterations"] == 3
     setup = problem_file.load(tmp_path / "s.yaml", {"strategy": "plain"})
     assert setup.strategy is None and setup.seeds == 1
@@ -518,7 +518,7 @@ def test_restart_rows_are_labelled_and_saved_results_cope(tmp_path, capsys, monk
     assert cli.main(["plan", "r.yaml", "--out", "r.npz", "--plot", "r.png"]) == 0
     cap = capsys.readouterr()
     summary = json.loads((tmp_path / "r.json").read_text())
-    assert summary["batch"] == 2 and [s["stage"] for s in summary["settings"]["stages"]] == ["plan 0", "plan 1"]
+    assert summary["batch"] == 2 and [s["stage"] for s in summary["report"]["stages"]] == ["plan 0", "plan 1"]
     kinds = {i: s["kind"] for s in summary["solutions"] for i in [s["index"]]}
     members = sorted(i for s in summary["solutions"] for i in s["members"])
     assert members == [0, 1]
@@ -528,8 +528,9 @@ def test_restart_rows_are_labelled_and_saved_results_cope(tmp_path, capsys, monk
     # the progress bar through the same plan: it names the restart and never runs past its total
     setup = problem_file.load(tmp_path / "r.yaml")
     bar = cli._Progress(setup.planner, setup.seeds, enabled=True, rounds=setup.strategy.restarts + 1)
-    r = setup.solve(callback=bar)
-    plan_its = sum(s["iterations"] for s in r.settings["stages"] if s["stage"].startswith("plan"))
+    r = workflow.solve(setup, callback=bar)
+    assert setup.planner.callback is None                              # the setup's planner is not changed
+    plan_its = sum(s.iterations for s in r.report.stages if s.stage.startswith("plan"))
     assert bar.bar.n == plan_its == 2 and bar.bar.total == 2
     assert "restart 1 of at most 1" in bar.bar.desc
     bar.close()
@@ -546,7 +547,7 @@ def test_a_plan_failing_the_own_check_is_reported_as_failed(tmp_path, capsys, mo
     out = flat(capsys.readouterr().out)
     summary = json.loads((tmp_path / "f.json").read_text())
     assert summary["passed"] is False
-    pen = -summary["settings"]["own_check"]["clearance"][summary["best"]]
+    pen = -summary["report"]["own_check"]["clearance"][summary["best"]]
     assert pen > 0
     assert "FAILED the planner's own collision check" in out
     assert f"worst penetration {pen:.3g}" in out

@@ -79,7 +79,7 @@ def test_interpolated_taps_lie_on_the_gp_mean_between_states():
 def test_gpmp2_batched_equals_loop_and_keeps_per_seed_damping():
     scene = tg.scenes.load("multi_obstacle_entropy2")
     p = scene.make_problem(1)
-    init = tg.gvi.initial_means(p, 3, seed_std=2.0, generator=torch.Generator().manual_seed(2))
+    init = tg.seeds.line_and_bridges(p, 3, seed_std=2.0, generator=torch.Generator().manual_seed(2))
     solver = tg.GPMP2(iterations=15)
     batched = solver.solve(p, init_mean=init)
     for b in range(3):

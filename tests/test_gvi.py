@@ -122,7 +122,7 @@ def test_batch_equals_loop(entropy2):
     p = entropy2.make_problem(1)
     planner = entropy2.make_planner(iterations=6, low_temp_iterations=3)
     g = torch.Generator().manual_seed(0)
-    init = tg.gvi.initial_means(p, 4, seed_std=2.0, generator=g)
+    init = tg.seeds.line_and_bridges(p, 4, seed_std=2.0, generator=g)
     batched = planner.solve(p, init_mean=init)
     for b in range(4):
         single = planner.solve(p, init_mean=init[b:b + 1])

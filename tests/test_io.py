@@ -7,7 +7,7 @@ import pytest
 import torch
 
 import torch_gvimp as tg
-from torch_gvimp import explore, problem_file
+from torch_gvimp import explore, problem_file, workflow
 from torch_gvimp.io import load_result, read_meta, save_result, summary_path
 
 
@@ -71,7 +71,7 @@ def test_gpmp2_result_round_trips(tmp_path):
 
 def test_problem_file_result_rebuilds_from_its_description(tmp_path):
     setup = problem_file.load(None, {"scene": "narrow_gap", "seeds": 3, "planner.iterations": 2})
-    r = setup.solve()
+    r = workflow.solve(setup)
     sols = explore.rank(r)
     save_result(r, tmp_path / "g.npz", solutions=sols)
     with np.load(tmp_path / "g.npz") as z:

@@ -103,14 +103,15 @@ def test_checker_sees_a_collision_between_support_states(sr):
 def test_own_check_and_seed_means_stay_inside_the_limits(wam_desk):
     scene, robot = wam_desk
     p = scene.make_problem(0, robot=robot)
-    seeds = tgd.seed_means(p, 16, 3.0, torch.Generator().manual_seed(0))   # large perturbations
+    seeds = tg.seeds.line_and_bridges(p, 16, 3.0, torch.Generator().manual_seed(0),
+                                      base=p.straight_line(), keep_inside_limits=True)   # large perturbations
     lo, hi = robot.joint_limits
     q = seeds[..., :7]
     assert seeds.shape == (16, p.n_states, p.state_dim)
     assert torch.equal(seeds[0], p.straight_line()[0])
     assert ((q >= lo - 1e-9) & (q <= hi + 1e-9)).all()
-    clear, viol, ok = tgd.own_check(p, p.straight_line(), points=10)
-    assert not ok.item() and clear.item() < 0
+    check = tgd.own_check(p, p.straight_line(), points=10)
+    assert not check.passed.item() and check.clearance.item() < 0 and check.self_clearance is None
 
 
 def test_defaults_are_known_for_every_robot_kind():

@@ -3,17 +3,18 @@
 The public surface is exactly what this module re-exports by name.
 """
 from . import robots, scenes
-from . import explore, factors, gvi
+from . import explore, factors, gvi, seeds
 from .gpmp2 import GPMP2
 from .gvi import GVIPlanner, PlanResult, objective
-from .io import load_result, save_result
+from .files import VERSION as __version__
+from .io import save_result
 from .linalg import BlockTridiag
 from .problem import Problem
 from .quadrature import GaussHermite, QuadratureRule, SparseGrid, SphericalCubature
 from .robots import PointRobot
 from .sdf import SDFGrid
 
-__version__ = "0.1.0"
+from .workflow import load_result
 
 
 def __getattr__(name):
@@ -24,5 +25,5 @@ def __getattr__(name):
 
 __all__ = [
     "BlockTridiag", "GaussHermite", "GPMP2", "GVIPlanner", "PlanResult", "PointRobot", "Problem", "QuadratureRule",
-    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "explore", "factors", "gvi", "load_result", "objective", "save_result", "robots", "scenes", "__version__",
+    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "explore", "factors", "gvi", "seeds", "load_result", "objective", "save_result", "robots", "scenes", "__version__",
 ]

@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import textwrap
 import time
 import warnings
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "register_command", "COMMANDS"]
 
 PROG = "torch-gvimp"
 
@@ -65,6 +66,33 @@ SETTING_FLAGS = [
 ]
 
 
+#: functions add(subparsers, add_debug) that add a subcommand (its parser calls
+#: ``set_defaults(func=...)``, a function of the parsed args returning the exit status)
+COMMANDS = []
+
+
+def register_command(add):
+    """Add a subcommand: ``add(subparsers, add_debug)`` creates its parser (see :data:`COMMANDS`);
+    its errors get the same one-line treatment as the built-in commands."""
+    if add not in COMMANDS:
+        COMMANDS.append(add)
+    return add
+
+
+_NUMBER_LIST = re.compile(r"^\[?\s*-[\d.][^\s]*,")
+
+
+def _join_negative_lists(argv):
+    """``--start -7,-5`` → ``--start=-7,-5``: argparse takes a token that begins with a minus and
+    is not a plain negative number for an option, so a comma list of numbers that begins with a
+    minus sign is joined to its flag."""
+    out = list(argv)
+    for i in range(len(out) - 1):
+        if out[i] in ("--start", "--goal") and _NUMBER_LIST.match(out[i + 1]):
+            out[i:i + 2] = [f"{out[i]}={out[i + 1]}", None]
+    return [a for a in out if a is not None]
+
+
 def _add_debug(p, default=argparse.SUPPRESS):
     p.add_argument("--debug", action="store_true", default=default, help="show the traceback of an error")
 
@@ -87,8 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("problem", nargs="?", help="YAML problem file (see docs/problem-format.md)")
     for flag, key, text in SETTING_FLAGS:
         p.add_argument(flag, dest="set:" + key, metavar=flag.lstrip("-").replace("-", "_").upper(), help=text)
-    p.add_argument("--start", nargs="+", metavar="Q", help="start configuration: numbers separated by spaces or commas")
-    p.add_argument("--goal", nargs="+", metavar="Q", help="goal configuration: numbers separated by spaces or commas")
+    for name in ("start", "goal"):
+        p.add_argument(f"--{name}", nargs="+", metavar="Q",
+                       help=f"{name} configuration: numbers separated by spaces or commas, e.g. --{name} -7 -5, "
+                            f"--{name} -7,-5, --{name}=-7,-5 or --{name} \"[-7, -5]\"")
     p.add_argument("--out", metavar="RESULT.npz", help="write the result here (and a .json summary next to it)")
     p.add_argument("--json", metavar="SUMMARY.json", help="write the JSON summary here instead of next to --out")
     p.add_argument("--plot", metavar="PLAN.png", help="draw the plans and the cost history here")
@@ -123,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_debug(f)
     f.set_defaults(func=cmd_spheres)
 
+    for add in COMMANDS:                 # subcommands added by other modules (register_command)
+        add(sub, _add_debug)
     # `dataset` has its own parser (torch_gvimp.distributed); listed here for --help
     sub.add_parser("dataset", add_help=False,
                    help="plan many problems from a JSONL file in shards, on Ray workers when Ray is installed "
@@ -235,13 +267,13 @@ def _describe_spec(spec):
 
 
 def _own_check_failure(result, b):
-    """What the planner's own check found wrong with plan b (plan_with_defaults results)."""
-    st = result.settings
-    own = st.get("own_check") or {}
-    strat = st.get("strategy") or {}
+    """What the planner's own check found wrong with plan b (results with a PlanReport)."""
+    report = result.report
+    strat = report.strategy
     out = []
-    if "clearance" in own and b < len(own["clearance"]):
-        c = float(own["clearance"][b])
+    if b < len(report.checks):
+        check = report.checks[b]
+        c = check.clearance
         cell = float(getattr(getattr(result.problem, "sdf", None), "cell_size", 0.0) or 0.0)
         margin = float(strat.get("check_margin", 0.0)) * cell
         if c < 0:
@@ -250,29 +282,28 @@ def _own_check_failure(result, b):
             out.append(f"own-check clearance {c:.3g}, under its margin {margin:.3g}")
         else:
             out.append(f"own-check clearance {c:.3g}")
-    if "limit_violation" in own and b < len(own["limit_violation"]):
-        v = float(own["limit_violation"][b])
-        if v > float(strat.get("limit_tol", 0.0)):
-            out.append(f"a joint {v:.3g} rad outside its limits")
-    if st.get("boundary_clear") is False:
+        if check.limit_violation > float(strat.get("limit_tol", 0.0)):
+            out.append(f"a joint {check.limit_violation:.3g} rad outside its limits")
+        if check.self_clearance is not None and check.self_clearance < 0:
+            out.append(f"two of the robot's own spheres {-check.self_clearance:.3g} inside each other")
+    if not report.boundary_clear:
         out.append("the start or the goal itself is in collision, so no plan can pass")
-    return "; ".join(out) or "see settings['own_check']"
+    return "; ".join(out) or "see result.report.checks"
 
 
 def _stages_text(result):
-    stages = result.settings.get("stages") or []
+    stages = result.report.stages if result.report is not None else ()
     if not stages:
         return None
-    items = [f"{s['stage']} ({s['iterations']} it, {s['passed']} of {s['rows'][1] - s['rows'][0]} passing)"
-             for s in stages]
+    items = [f"{s.stage} ({s.iterations} it, {s.passed} of {s.rows[1] - s.rows[0]} passing)" for s in stages]
     return "Stages of torch_gvimp.defaults.plan_with_defaults: " + ", ".join(items) + "."
 
 
 def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
     """One paragraph: what was planned, the best plan's outcome and costs, where files went.
 
-    For a multi-stage plan the plan handed out is ``settings["best_index"]`` (solutions[0]); when
-    no plan passed the planner's own check (``settings["passed"]`` False) it is reported as failed
+    For a multi-stage plan the plan handed out is ``result.report.best_index`` (solutions[0]); when
+    no plan passed the planner's own check (``report.passed`` False) it is reported as failed
     with the worst penetration, never as a success."""
     scene, robot = _describe_spec(spec)
     B, N, _ = result.mean.shape
@@ -281,9 +312,10 @@ def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
     dev = device or (spec or {}).get("device", "cpu")
     dtype = str(result.mean.dtype).replace("torch.", "")
     best = solutions[0] if solutions else None
-    passed = result.settings.get("passed")
-    stage_list = result.settings.get("stages") or []
-    its = sum(int(s.get("iterations", 0)) for s in stage_list) if stage_list else result.iterations
+    report = result.report if result.report is not None and len(result.report.checks) == B else None
+    passed = None if report is None else report.passed
+    stage_list = report.stages if report is not None else ()
+    its = sum(s.iterations for s in stage_list) if stage_list else result.iterations
     its_text = f"{its} iteration{'s' * (its != 1)}" + (" over all stages" if len(stage_list) > 1 else "")
     parts = [f"{name} planned {scene} for robot {robot}: {B} plan{'s' * (B > 1)} of {N} support states, "
              f"{its_text} in {result.wall_time:.2f} s on {dev} ({dtype})."]
@@ -292,9 +324,9 @@ def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
         parts.append(stages)
     if best is not None:
         b = _as_dict(best)
-        cp = (result.settings.get("strategy") or {}).get("check_points", 10)
+        cp = report.strategy.get("check_points", 10) if report is not None else 10
         if passed is False:
-            n_ok = sum(bool(x) for x in (result.settings.get("own_check") or {}).get("passed", []))
+            n_ok = sum(report.column("passed"))
             why = ("no plan passed it, this is the lowest total objective of the last stage" if n_ok == 0 else
                    f"{n_ok} other plan{'s' * (n_ok > 1)} passed it, but the strategy's select picked the lowest "
                    "total objective of the last stage")
@@ -305,8 +337,7 @@ def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
         else:
             text = f"Best plan {b['index']}: collision free {_yes(b['collision_free'])} (strict sphere check, clearance {b['clearance']:.3g})"
             if passed:
-                own = result.settings.get("own_check") or {}
-                c = own.get("clearance", [None] * B)[b["index"]] if b["index"] < len(own.get("clearance", [])) else None
+                c = report.checks[b["index"]].clearance
                 text += (f"; it passed the planner's own check ({cp} GP-interpolated states per segment, joint limits"
                          + (f", clearance {c:.3g}" if c is not None else "") + ")")
         if b.get("centre_clear") is not None:
@@ -353,7 +384,7 @@ def _table(solutions):
 # ---------------------------------------------------------------------------------------------
 
 def cmd_plan(args) -> int:
-    from . import explore, problem_file
+    from . import explore, problem_file, workflow
     from .io import save_result, summary_path, write_summary
     if args.problem is None:          # `plan --goal 1 2 problem.yaml`: --goal took the file name too
         for name in ("goal", "start"):
@@ -377,13 +408,13 @@ def cmd_plan(args) -> int:
         if ext not in (".png", ".pdf", ".svg", ".jpg", ".jpeg"):
             raise ValueError(f"--plot: cannot tell the picture format from {args.plot!r}; end the name with .png, .pdf or .svg")
     if not args.quiet:
-        problem_file.on_note = lambda text: _say(f"{PROG}: {text}", sys.stderr)
+        problem_file.set_note(lambda text: _say(f"{PROG}: {text}", sys.stderr))
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             setup = problem_file.load(args.problem, over, labels)
     finally:
-        problem_file.on_note = None
+        problem_file.set_note(None)
     _warn_lines(caught)
     K = setup.seeds
     rounds = setup.strategy.restarts + 1 if setup.strategy_name == "defaults" else 1
@@ -393,7 +424,7 @@ def cmd_plan(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            result = setup.solve(callback=bar)
+            result = workflow.solve(setup, callback=bar)
         finally:
             bar.close()
     _warn_lines(caught)
@@ -421,7 +452,7 @@ def cmd_plan(args) -> int:
 
 def cmd_show(args) -> int:
     from . import explore
-    from .io import load_result
+    from .workflow import load_result
     if args.samples < 0:
         raise ValueError(f"--samples must be >= 0, got {args.samples}")
     with warnings.catch_warnings(record=True) as caught:
@@ -435,7 +466,7 @@ def cmd_show(args) -> int:
         threshold = (spec or {}).get("threshold") or explore.default_threshold(result.problem)
         K = (spec or {}).get("seeds")
         kinds = None
-        if isinstance(K, int) and 1 <= K <= result.mean.shape[0] and (K == result.mean.shape[0] or result.settings.get("stages")):
+        if isinstance(K, int) and 1 <= K <= result.mean.shape[0] and (K == result.mean.shape[0] or result.report is not None):
             kinds = explore.result_kinds(result, K)
         solutions = explore.rank(result, threshold, kinds)
     elif args.plot:
@@ -485,10 +516,11 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_spheres(args) -> int:
-    from .io import atomic_path
-    from .problem_file import _integer, _positive, build_robot, robot_spec
-    tol = _positive(args.tolerance, "--tolerance", "; surface points may lie this far (m) outside, e.g. 0.005")
-    kmax = _integer(args.max_spheres, "--max-spheres", 1, "; spheres per link, e.g. 12")
+    from .config import values as V
+    from .config.robots import build_robot, robot_spec
+    from .files import atomic_path
+    tol = V.positive(args.tolerance, "--tolerance", "; surface points may lie this far (m) outside, e.g. 0.005")
+    kmax = V.integer(args.max_spheres, "--max-spheres", 1, "; spheres per link, e.g. 12")
     if not args.urdf.lower().endswith((".urdf", ".xml")) and not os.path.isfile(args.urdf):
         raise FileNotFoundError(f"URDF file not found: {args.urdf}; give the path of the arm's .urdf file")
     spec = robot_spec(os.path.abspath(args.urdf), os.getcwd(), args.urdf)
@@ -534,7 +566,7 @@ def main(argv=None) -> int:
         from .distributed import dataset_main
         return dataset_main(argv[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_lists(argv))
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return 2

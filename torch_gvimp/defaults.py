@@ -8,14 +8,15 @@ each choice.
 
 Robots come in three kinds (:func:`robot_kind`): ``"point"`` (a :class:`~torch_gvimp.PointRobot`),
 ``"arm2d"`` (an arm in the plane, e.g. ``planar_2link``) and ``"arm3d"`` (any other arm, e.g.
-``wam``). Every function takes a robot object or a shipped robot name.
+``wam``). Every function takes a robot object or a shipped robot name. :data:`KINDS` is the one
+table of defaults per kind; :func:`layers` says how a shipped scene's suggestions stack on it.
 
 - :func:`problem_defaults` → :class:`~torch_gvimp.Problem` keyword arguments,
 - :func:`planner_defaults` → :class:`~torch_gvimp.GVIPlanner` keyword arguments,
 - :func:`default_seeds` → K, :func:`strategy_defaults` → the :class:`Strategy` below,
 - :func:`plan_with_defaults` → the plan:
 
-1. K seeds in one batch (:func:`initial_seeds`): the straight line, GP-bridge perturbations and GP
+1. K seeds in one batch (:func:`torch_gvimp.seeds.for_strategy`): the straight line, GP-bridge perturbations and GP
    means through random via-points, each pulled inside the joint limits; one ``solve``;
 2. the planner's own dense check (:func:`own_check`): each mean GP-interpolated at 10 states per
    segment, every sphere against the problem's SDF grid, every joint against its limits;
@@ -25,7 +26,7 @@ Robots come in three kinds (:func:`robot_kind`): ``"point"`` (a :class:`~torch_g
 5. if still none passes (``map_rescue``): a Laplace-initialised stage: the MAP of the same factor
    graph by Gauss–Newton/Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2`'s solver) from round
    0's seeds, then GVI steps from μ = MAP, Λ = its Gauss–Newton Hessian / T;
-6. the plan handed out (``settings["best_index"]``) is the lowest total objective V among the
+6. the plan handed out (``result.report.best_index``, a :class:`~torch_gvimp.result.PlanReport`) is the lowest total objective V among the
    seeds that pass the own check (the paper's risk measure, restricted to plans the planner itself
    finds collision free), else the lowest V of the last stage, reported as failed.
 
@@ -36,27 +37,31 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
+from typing import NamedTuple
 
 import torch
 
+from . import checks
 from .factors import Taps
-from .gvi import GVIPlanner, PlanResult
+from .gvi import GVIPlanner
+from .result import OwnCheck, PlanReport, PlanResult, Stage
+from .seeds import for_strategy
 
-__all__ = ["robot_kind", "problem_defaults", "planner_defaults", "gpmp2_defaults", "default_seeds",
-           "strategy_defaults", "Strategy", "plan_with_defaults", "initial_seeds", "seed_means", "inside_limits",
-           "own_check", "dense_states", "with_interpolation"]
+__all__ = ["robot_kind", "KINDS", "layers", "problem_defaults", "planner_defaults", "default_seeds",
+           "strategy_defaults", "Strategy", "plan_with_defaults", "own_check", "CheckBatch", "dense_states",
+           "with_interpolation"]
 
 
-@dataclass
+@dataclass(frozen=True)
 class Strategy:
     """The stages of :func:`plan_with_defaults` (see the module docstring).
 
     Attributes:
         seeds: K, plans per round in one batch.
-        init: "mixed" (:func:`torch_gvimp.explore.initial_means`: the straight line, GP-bridge
+        init: "mixed" (:func:`torch_gvimp.seeds.mixed`: the straight line, GP-bridge
             perturbations and GP means through random via-points) or "bridge" (the straight line
-            and GP-bridge perturbations only, :func:`seed_means`).
+            and GP-bridge perturbations only, :func:`torch_gvimp.seeds.line_and_bridges`).
         seed_std: scale of the GP-bridge perturbations.
         check_points: GP-interpolated states per segment in :func:`own_check`.
         check_margin: clearance the own check asks for, in cells of the SDF grid (multilinear
@@ -75,7 +80,8 @@ class Strategy:
         map_temperature, map_iterations: of that stage's GVI steps.
         select: "checked" (lowest V among the seeds that pass the own check) or "total" (lowest V
             of all, the plain ``PlanResult.best()``; for the ablation).
-        keep_inside_limits: pull every initial seed inside the joint limits (:func:`inside_limits`).
+        keep_inside_limits: pull every initial seed inside the joint limits
+            (:func:`torch_gvimp.seeds.inside_limits`).
     """
 
     seeds: int = 4
@@ -93,24 +99,64 @@ class Strategy:
     select: str = "checked"
     keep_inside_limits: bool = True
 
+    def __post_init__(self):
+        c = checks
+        c.integer("seeds", self.seeds, 1, MAX_SEEDS, "the number of differently initialised plans", 8)
+        c.choice("init", self.init, ("mixed", "bridge"),
+                 "mixed (line, GP-bridge and via-point seeds) or bridge (line and GP-bridge seeds)")
+        c.nonnegative("seed_std", self.seed_std, "scale of the GP-bridge perturbations", 1.0)
+        c.integer("check_points", self.check_points, 0, 1000, "GP-interpolated states per segment of the own check", 10)
+        c.nonnegative("check_margin", self.check_margin, "clearance the own check asks for, in SDF cells", 0.25)
+        c.nonnegative("limit_tol", self.limit_tol, "joint-limit violation (rad) the own check tolerates", 0.001)
+        c.integer("polish_iterations", self.polish_iterations, 0, c.MAX_ITERATIONS, "steps of the polish (0: none)", 6)
+        c.integer("polish_interpolation", self.polish_interpolation, 0, 1000,
+                  "GP-interpolated collision states per segment while polishing", 3)
+        c.integer("restarts", self.restarts, 0, 1000, "further rounds of fresh seeds while none passes (0: none)", 3)
+        c.choice("map_rescue", self.map_rescue, (True, False), "true or false")
+        c.positive("map_temperature", self.map_temperature, "temperature of the MAP-initialised GVI steps", 1.0)
+        c.integer("map_iterations", self.map_iterations, 0, c.MAX_ITERATIONS, "GVI steps of the MAP rescue", 10)
+        c.choice("select", self.select, ("checked", "total"),
+                 "checked (lowest V among plans passing the own check) or total (lowest V)")
+        c.choice("keep_inside_limits", self.keep_inside_limits, (True, False), "true or false")
 
-_WAM_PLANNER = dict(temperature=10.0, high_temperature=30.0, low_temp_iterations=10, iterations=14, step_size=0.35,
-                    backtracks=10, init_precision=20.0, quadrature="sphere3")
-_WAM_PROBLEM = dict(n_states=25, total_time=4.0, qc=0.8, sigma_obs=2e-4, epsilon=0.15, interpolation=0,
-                    limit_margin=0.05)
 
-_DEFAULTS = {
-    "arm3d": dict(problem=_WAM_PROBLEM, planner=_WAM_PLANNER,
-                  strategy=Strategy(seeds=4)),
-    "arm2d": dict(problem=dict(n_states=30, total_time=8.0, qc=1.0, sigma_obs=0.002, epsilon=0.035, interpolation=0,
-                               limit_margin=0.05),
-                  planner=dict(temperature=1.0, high_temperature=10.0, low_temp_iterations=10, iterations=20,
-                               step_size=0.45, backtracks=10, quadrature="gh6", init_precision=20.0),
-                  strategy=Strategy(seeds=4)),
-    "point": dict(problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.001, epsilon=0.7, interpolation=1),
-                  planner=dict(temperature=10.0, high_temperature=100.0, low_temp_iterations=6, iterations=15,
-                               step_size=0.45, backtracks=10, quadrature="gh6", init_precision=20.0),
-                  strategy=Strategy(seeds=4)),
+#: most seeds one plan takes
+MAX_SEEDS = 4_096
+
+
+@dataclass(frozen=True)
+class KindDefaults:
+    """The defaults of one robot kind: :class:`~torch_gvimp.Problem` and
+    :class:`~torch_gvimp.GVIPlanner` keyword arguments, the :class:`Strategy`, and whether they win
+    over a shipped scene's suggestions (``over_scene``: True for 3-D arms, whose tuned settings
+    were chosen by ``scripts/success_rate.py`` on hard problems of their scene)."""
+
+    problem: dict
+    planner: dict
+    strategy: Strategy
+    over_scene: bool = False
+
+
+#: THE table of defaults, one row per robot kind; the CLI, problem files, shipped scenes
+#: (through :func:`layers`) and :func:`plan_with_defaults` all read it.
+KINDS = {
+    "arm3d": KindDefaults(
+        problem=dict(n_states=25, total_time=4.0, qc=0.8, sigma_obs=2e-4, epsilon=0.15, interpolation=0,
+                     limit_margin=0.05),
+        planner=dict(temperature=10.0, high_temperature=30.0, low_temp_iterations=10, iterations=14, step_size=0.35,
+                     backtracks=10, init_precision=20.0, quadrature="sphere3"),
+        strategy=Strategy(seeds=4), over_scene=True),
+    "arm2d": KindDefaults(
+        problem=dict(n_states=30, total_time=8.0, qc=1.0, sigma_obs=0.002, epsilon=0.035, interpolation=0,
+                     limit_margin=0.05),
+        planner=dict(temperature=1.0, high_temperature=10.0, low_temp_iterations=10, iterations=20, step_size=0.45,
+                     backtracks=10, quadrature="gh6", init_precision=20.0),
+        strategy=Strategy(seeds=4)),
+    "point": KindDefaults(
+        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.001, epsilon=0.7, interpolation=1),
+        planner=dict(temperature=10.0, high_temperature=100.0, low_temp_iterations=6, iterations=15, step_size=0.45,
+                     backtracks=10, quadrature="gh6", init_precision=20.0),
+        strategy=Strategy(seeds=1)),
 }
 
 
@@ -129,24 +175,38 @@ def robot_kind(robot) -> str:
     return "arm2d" if getattr(robot, "workspace_dim", 3) == 2 else "arm3d"
 
 
-def problem_defaults(robot) -> dict:
-    """:class:`~torch_gvimp.Problem` keyword arguments for this robot (a fresh dict)."""
-    return dict(_DEFAULTS[robot_kind(robot)]["problem"])
+def layers(robot, scene=None) -> list[tuple[str, dict, dict]]:
+    """The layers of default settings for ``robot`` (an object or a shipped name) on ``scene``
+    (a :class:`~torch_gvimp.scenes.Scene` or None), lowest first, as (origin, problem kwargs,
+    planner kwargs): the robot kind's row of :data:`KINDS`, and the scene's suggestions above it,
+    except for kinds with ``over_scene`` (3-D arms), whose tuned defaults win over the scene.
+    Later layers win; the problem-file layer puts the file and the flags on top."""
+    kind = KINDS[robot_kind(robot)]
+    out = [("default", dict(kind.problem), dict(kind.planner))]
+    if scene is not None:
+        out.append((f"scene {scene.name!r}", dict(scene.problem), dict(scene.planner)))
+    return out[::-1] if kind.over_scene else out
 
 
-def planner_defaults(robot) -> dict:
-    """:class:`~torch_gvimp.GVIPlanner` keyword arguments for this robot (a fresh dict)."""
-    return dict(_DEFAULTS[robot_kind(robot)]["planner"])
+def problem_defaults(robot, scene=None) -> dict:
+    """:class:`~torch_gvimp.Problem` keyword arguments for this robot (on ``scene``), a fresh dict."""
+    out = {}
+    for _, problem, _ in layers(robot, scene):
+        out.update(problem)
+    return out
 
 
-def gpmp2_defaults(robot) -> dict:
-    """:class:`~torch_gvimp.GPMP2` keyword arguments for this robot (its own defaults)."""
-    return {}
+def planner_defaults(robot, scene=None) -> dict:
+    """:class:`~torch_gvimp.GVIPlanner` keyword arguments for this robot (on ``scene``), a fresh dict."""
+    out = {}
+    for _, _, planner in layers(robot, scene):
+        out.update(planner)
+    return out
 
 
 def strategy_defaults(robot) -> Strategy:
-    """The :class:`Strategy` of :func:`plan_with_defaults` for this robot (a fresh copy)."""
-    return copy.copy(_DEFAULTS[robot_kind(robot)]["strategy"])
+    """The :class:`Strategy` of :func:`plan_with_defaults` for this robot."""
+    return KINDS[robot_kind(robot)].strategy
 
 
 def default_seeds(robot) -> int:
@@ -166,14 +226,32 @@ def dense_states(problem, mean: torch.Tensor, points: int) -> torch.Tensor:
     return torch.cat([taps.states(mean).reshape(B, -1, D), mean[:, -1:]], 1)
 
 
-def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3, margin_cells: float = 0.0):
+class CheckBatch(NamedTuple):
+    """:func:`own_check` of B means: clearance (B,), limit_violation (B,), self_clearance (B,)
+    or None (no self-collision factor), passed (B,) bool."""
+
+    clearance: torch.Tensor
+    limit_violation: torch.Tensor
+    self_clearance: torch.Tensor | None
+    passed: torch.Tensor
+
+    def rows(self) -> list[OwnCheck]:
+        """One :class:`~torch_gvimp.result.OwnCheck` per mean."""
+        selfc = [None] * len(self.passed) if self.self_clearance is None else self.self_clearance.tolist()
+        return [OwnCheck(c, v, s, p) for c, v, s, p in
+                zip(self.clearance.tolist(), self.limit_violation.tolist(), selfc, self.passed.tolist())]
+
+
+def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
+              margin_cells: float = 0.0) -> CheckBatch:
     """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid, the
-    robot's limits): (clearance (B,), limit violation (B,), passed (B,) bool).
+    robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
     clearance is the smallest sdf(c_j) − r_j over every sphere of the interior support states and
     of ``points`` GP-interpolated states per segment; a mean passes when clearance ≥
-    ``margin_cells`` × the grid's cell size and no joint leaves its limits by more than
-    ``limit_tol``."""
+    ``margin_cells`` × the grid's cell size, no joint leaves its limits by more than
+    ``limit_tol`` and, when the problem has a ``self_collision_factor``, its smallest pair
+    clearance (the factor's ``clearance(q)``) over the same states is ≥ 0."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
@@ -183,8 +261,13 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         if limits is not None:
             lo, hi = (torch.as_tensor(t).to(q) for t in limits)
             viol = torch.maximum(lo - q, q - hi).clamp_min(0).flatten(1).amax(-1)
+        self_factor = getattr(problem, "self_collision_factor", None)
+        selfc = None if self_factor is None else self_factor.clearance(q).flatten(1).amin(-1)
     margin = margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
-    return clear, viol, (clear >= margin) & (viol <= limit_tol)
+    passed = (clear >= margin) & (viol <= limit_tol)
+    if selfc is not None:
+        passed = passed & (selfc >= 0)
+    return CheckBatch(clear, viol, selfc, passed)
 
 
 def with_interpolation(problem, k: int):
@@ -210,52 +293,56 @@ def _cat_history(a: dict, b: dict) -> dict:
 def _strategy(problem, strategy) -> Strategy:
     st = strategy_defaults(problem.robot)
     if isinstance(strategy, Strategy):
-        return copy.copy(strategy)
+        return strategy
     if strategy:
-        unknown = set(strategy) - set(asdict(st))
+        known = [f.name for f in fields(Strategy)]
+        unknown = set(strategy) - set(known)
         if unknown:
-            raise ValueError(f"unknown strategy field(s) {sorted(unknown)}; known: {sorted(asdict(st))}")
-        return Strategy(**{**asdict(st), **strategy})
+            raise ValueError(f"unknown strategy field(s) {sorted(unknown)}; known: {sorted(known)}")
+        return replace(st, **strategy)
     return st
 
 
 def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | None = None,
                        generator: torch.Generator | None = None, strategy: Strategy | dict | None = None,
-                       init_mean: torch.Tensor | None = None) -> PlanResult:
+                       init_mean: torch.Tensor | None = None, scene=None) -> PlanResult:
     """GVI-MP with the library defaults: K seeds, own dense check, polish, restarts, selection.
 
     Round r = 0, 1, …, ``restarts`` (a round runs only while no seed has passed yet, and only
     round 0, without polish, when the start or the goal itself collides on the SDF grid: then no
     plan can pass):
 
-    1. plan K seeds in one batch (round 0: ``init_mean`` or :func:`initial_seeds`, the straight line
+    1. plan K seeds in one batch (round 0: ``init_mean`` or :func:`torch_gvimp.seeds.for_strategy`, the straight line
        first; later rounds: K fresh seeds, the straight line left out) with ``planner``;
     2. :func:`own_check` every mean; if none passes, polish: ``polish_iterations`` more steps of
        all K from their (μ, Λ), at the planner's last temperature, on the problem with
        ``polish_interpolation`` GP-interpolated collision states per segment, then check again.
 
-    The plan handed out, ``settings["best_index"]``, is the lowest total objective V among the
+    The plan handed out, ``report.best_index``, is the lowest total objective V among the
     seeds that pass the own check (they all come from the last stage run, so their V are
     comparable), else, when none passes, the lowest V of the last stage (a failure:
-    ``settings["passed"]`` is False and ``own_check`` reports its penetration).
+    ``report.passed`` is False and ``report.checks`` report its penetration).
 
     Args:
         problem: the :class:`~torch_gvimp.Problem` (one start/goal pair).
         seeds: K (default :func:`default_seeds` of the robot).
-        planner: the GVIPlanner of step 1 (default ``GVIPlanner(**planner_defaults(robot))``).
+        planner: the GVIPlanner of step 1 (default ``GVIPlanner(**planner_defaults(robot, scene))``,
+            what the CLI and problem files build).
         generator: torch.Generator of the seeds.
         strategy: a :class:`Strategy`, or a dict of its fields overriding the robot's.
-        init_mean: (K, N, D) initial means of round 0 instead of :func:`initial_seeds`.
+        init_mean: (K, N, D) initial means of round 0 instead of :func:`torch_gvimp.seeds.for_strategy`.
+        scene: the shipped :class:`~torch_gvimp.scenes.Scene` the problem is on, whose suggestions
+            join the default planner (see :func:`layers`); None for the robot kind's alone.
 
     Returns:
         a :class:`~torch_gvimp.PlanResult` holding every seed of every round that ran, in order
         (K per round; ``mean`` (K·rounds, N, D), costs, history and covariances alike). A
         polished round's ``costs`` are those of the interpolated problem, and its ``history``
         continues through the polish (shorter histories are padded with their last row).
-        ``result.problem`` is the problem the best seed's stage ran on. ``settings`` adds
-        ``best_index``, ``passed`` (whether the best seed passed the own check), ``own_check``
-        (per seed: clearance, limit_violation, passed), ``stages`` (per stage: name, rows,
-        iterations, seconds, seeds passing) and ``strategy``; ``wall_time`` is the whole call.
+        ``result.problem`` is the problem the best seed's stage ran on. ``result.report`` is the
+        :class:`~torch_gvimp.result.PlanReport`: ``best_index``, ``passed`` (whether the best seed
+        passed the own check), ``checks`` (one :class:`~torch_gvimp.result.OwnCheck` per row),
+        ``stages`` and ``strategy``; ``wall_time`` is the whole call.
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -263,7 +350,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         >>> scene = tg.scenes.load("narrow_gap")
         >>> p = scene.make_problem(0, warn_collisions=False)
         >>> r = plan_with_defaults(p, seeds=2, generator=torch.Generator().manual_seed(0))
-        >>> r.mean.shape[0] % 2, 0 <= r.settings["best_index"] < r.mean.shape[0]
+        >>> r.mean.shape[0] % 2, 0 <= r.report.best_index < r.mean.shape[0]
         (0, True)
     """
     t0 = time.perf_counter()
@@ -275,7 +362,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     if not isinstance(K, int) or isinstance(K, bool) or K < 1:
         raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
     if planner is None:
-        planner = GVIPlanner(**planner_defaults(problem.robot))
+        planner = GVIPlanner(**planner_defaults(problem.robot, scene))
     T_end = planner.temperature_at(max(planner.iterations - 1, 0))
     polisher = _replace(planner, T_end, st.polish_iterations)
     polish_problem = with_interpolation(problem, max(problem.interpolation, st.polish_interpolation))
@@ -286,33 +373,31 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         r = pl.solve(prob, init_mean=mean, init_precision=prec)
         check = own_check(prob, r.mean, st.check_points, st.limit_tol, st.check_margin)
         first = sum(len(x[0].mean) for x in rounds)
-        stages.append({"stage": name, "rows": [first, first + K], "iterations": r.iterations,
-                       "seconds": time.perf_counter() - ts, "passed": int(check[2].sum())})
+        stages.append(Stage(name, (first, first + K), r.iterations, time.perf_counter() - ts, int(check.passed.sum())))
         return r, check
 
     # with the start or the goal itself in collision no plan can pass the own check: plan once
-    with torch.no_grad():
-        ends = torch.cat([problem.start_state, problem.goal_state])[:, : problem.dof]
-        boundary_clear = bool((problem.obstacle.clearance(ends) >= 0).all())
+    boundary_clear = all(bool((c >= 0).all()) for c in problem.boundary_clearance().values())
     rounds_allowed = st.restarts + 1 if boundary_clear else 1
     for rnd in range(rounds_allowed):
         if rnd == 0:
-            x0 = initial_seeds(problem, K, generator, st) if init_mean is None else init_mean
+            x0 = for_strategy(problem, K, generator, st) if init_mean is None else init_mean
             round0_init = x0
         else:
-            x0 = initial_seeds(problem, K + 1, generator, st)[1:]
+            x0 = for_strategy(problem, K + 1, generator, st)[1:]
         res, check = run(f"plan {rnd}", planner, problem, x0)
-        if not bool(check[2].any()) and st.polish_iterations > 0 and boundary_clear:
+        if not bool(check.passed.any()) and st.polish_iterations > 0 and boundary_clear:
             pol, check = run(f"polish {rnd}", polisher, polish_problem, res.mean, res.precision)
             pol.history = _cat_history(res.history, pol.history)
             pol.iterations += res.iterations
             res = pol
         rounds.append((res, check))
-        if bool(check[2].any()):
+        if bool(check.passed.any()):
             break
-    if st.map_rescue and boundary_clear and not bool(rounds[-1][1][2].any()):
+    if st.map_rescue and boundary_clear and not bool(rounds[-1][1].passed.any()):
         rounds.append(_map_rescue(run, problem, planner, st, round0_init))
-    last, (clear, viol, ok) = rounds[-1]
+    last, last_check = rounds[-1]
+    ok = last_check.passed
     total = last.costs["total"]
     offset = sum(len(r[0].mean) for r in rounds[:-1])
     passed = bool(ok.any())
@@ -323,14 +408,11 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     passed = bool(ok[best - offset])
     out = _concat([r[0] for r in rounds]) if len(rounds) > 1 else last
     out.problem = last.problem
-    out.iterations = sum(s["iterations"] for s in stages if s["stage"].startswith("plan")) + \
-        sum(s["iterations"] for s in stages if s["stage"].startswith("polish"))
+    out.iterations = sum(s.iterations for s in stages if s.stage.startswith(("plan", "polish")))
     out.wall_time = time.perf_counter() - t0
-    cat = [torch.cat([r[1][j] for r in rounds]) for j in range(3)]
-    out.settings = dict(last.settings, best_index=best, passed=passed, stages=stages, strategy=asdict(st),
-                        boundary_clear=boundary_clear,
-                        own_check={"clearance": cat[0].tolist(), "limit_violation": cat[1].tolist(),
-                                   "passed": cat[2].tolist()})
+    out.settings = dict(last.settings)
+    out.report = PlanReport(best_index=best, passed=passed, checks=tuple(c for r in rounds for c in r[1].rows()),
+                            stages=tuple(stages), strategy=asdict(st), boundary_clear=boundary_clear)
     return out
 
 
@@ -369,63 +451,6 @@ def _concat(results) -> PlanResult:
                       converged=torch.cat([r.converged for r in results]), iterations=first.iterations,
                       problem=first.problem, temperature=results[-1].temperature, wall_time=0.0,
                       settings=dict(first.settings), cov_lower=lower)
-
-
-def initial_seeds(problem, k: int, generator=None, strategy: Strategy | None = None) -> torch.Tensor:
-    """(k, N, D) initial means of :func:`plan_with_defaults` (give the same ones to GPMP2 for a
-    fair comparison): the straight line first, then per ``strategy.init`` GP-bridge perturbations
-    (:func:`seed_means`) or the mix of :func:`torch_gvimp.explore.initial_means` (bridges and
-    GP means through random via-points), every seed pulled towards the straight line just enough
-    that its support configurations stay inside the joint limits (:func:`inside_limits`)."""
-    st = strategy_defaults(problem.robot) if strategy is None else strategy
-    if st.init not in ("bridge", "mixed"):
-        raise ValueError(f"init must be 'bridge' or 'mixed', got {st.init!r}")
-    if st.init == "mixed" and k > 1:
-        from .explore import initial_means as mixed
-        x = mixed(problem, k, generator, st.seed_std)
-        return inside_limits(problem, x) if st.keep_inside_limits else x
-    return seed_means(problem, k, st.seed_std, generator, keep_inside_limits=st.keep_inside_limits)
-
-
-def inside_limits(problem, means: torch.Tensor, base: torch.Tensor | None = None) -> torch.Tensor:
-    """means (B, N, D) moved towards ``base`` (default the straight line, which lies inside the
-    limits when start and goal do), x ← base + α (x − base) with the largest α ∈ [0, 1] per mean
-    that keeps every support configuration inside the robot's joint limits.
-
-    A seed that starts outside the limits sits against the stiff joint-limit factor and rarely
-    recovers in the iterations a plan has (on hard WAM-desk problems a third of the bridge seeds
-    did)."""
-    limits = getattr(problem.robot, "joint_limits", None)
-    if limits is None:
-        return means
-    base = problem.straight_line() if base is None else base.reshape(1, problem.n_states, problem.state_dim)
-    base = base.to(means)
-    n = problem.dof
-    lo, hi = (torch.as_tensor(t).to(means) for t in limits)
-    q0, dq = base[..., :n], means[..., :n] - base[..., :n]
-    inf = torch.full_like(dq, float("inf"))
-    room = torch.where(dq > 0, (hi - q0) / dq.clamp_min(1e-30),
-                       torch.where(dq < 0, (lo - q0) / dq.clamp_max(-1e-30), inf))
-    alpha = room.clamp_min(0).flatten(1).amin(-1).clamp(max=1.0)            # (B,)
-    return base + alpha[:, None, None] * (means - base)
-
-
-def seed_means(problem, k: int, seed_std: float = 1.0, generator=None, base=None,
-               keep_inside_limits: bool = True) -> torch.Tensor:
-    """(k, N, D): ``base`` (default the straight line) first, then base + ``seed_std`` × GP-bridge
-    samples (:func:`torch_gvimp.gvi.bridge_samples`), kept inside the joint limits by
-    :func:`inside_limits`."""
-    base = problem.straight_line() if base is None else base.reshape(1, problem.n_states, problem.state_dim)
-    if k == 1:
-        return base.clone()
-    noise = seed_std * _bridge(problem, k - 1, generator).to(base)
-    x = base + noise
-    return torch.cat([base, inside_limits(problem, x, base) if keep_inside_limits else x], 0)
-
-
-def _bridge(problem, k, generator):
-    from .gvi import bridge_samples
-    return bridge_samples(problem, k, generator)
 
 
 def _replace(planner, T, iterations):

@@ -254,12 +254,12 @@ def _fingerprint(obj) -> str:
 
 
 def _atomic_save_npz(path: str, arrays: dict):
-    from .io import atomic_write
+    from .files import atomic_write
     atomic_write(path, lambda fh: np.savez(fh, **arrays))
 
 
 def _atomic_write_text(path: str, text: str):
-    from .io import atomic_write
+    from .files import atomic_write
     atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 

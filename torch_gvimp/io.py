@@ -34,11 +34,9 @@ Example:
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -46,72 +44,20 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .files import atomic_path, atomic_write, package_version, plain
+from .result import PlanReport, PlanResult
+
 __all__ = ["save_result", "load_result", "read_meta", "write_summary", "summary_path", "atomic_write", "atomic_path", "describe_problem",
            "FORMAT_VERSION"]
 
-FORMAT_VERSION = 1
+#: 2: the plan report is its own entry (``meta["report"]``, :meth:`PlanReport.to_dict`) and
+#: non-shipped scenes store their geometry; 1: the report's keys were loose in ``settings``.
+FORMAT_VERSION = 2
 #: grids with more nodes than this are not stored; they are rebuilt from the scene description
 MAX_STORED_SDF_NODES = 4_000_000
 
 
-def _version() -> str:
-    try:
-        from importlib.metadata import version
-        return version("torch_gvimp")
-    except Exception:  # not installed (source checkout on sys.path)
-        import torch_gvimp
-        return getattr(torch_gvimp, "__version__", "unknown")
-
-
-def _default_mode(tmp):
-    """mkstemp files are 0600; give the result the mode a plain open() would (0666 & ~umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o666 & ~mask)
-
-
-def atomic_write(path, write):
-    """Call ``write(file_object)`` on a temporary file next to ``path``, then rename it to ``path``.
-
-    The temporary file is removed if ``write`` raises (KeyboardInterrupt included), so ``path``
-    is either the complete new file or untouched."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f"cannot write {path}: the folder {folder} does not exist; create it or pick another path")
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".part", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        _default_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
-
-
-@contextlib.contextmanager
-def atomic_path(path):
-    """Context manager yielding a temporary path next to ``path``; on a clean exit the file written
-    there is renamed to ``path``, on an exception it is removed."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f"cannot write {path}: the folder {folder} does not exist; create it or pick another path")
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".part", dir=folder)
-    os.close(fd)
-    try:
-        yield tmp
-        _default_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+_version = package_version
 
 
 def summary_path(path) -> str:
@@ -125,23 +71,8 @@ def _np(t):
 
 
 def _json_safe(obj, nonfinite=lambda x: None):
-    """JSON-compatible copy: tensors/arrays to lists, non-finite floats through ``nonfinite``
-    (default None), anything else unknown to its repr."""
-    def conv(o):
-        if isinstance(o, dict):
-            return {str(k): conv(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [conv(v) for v in o]
-        if isinstance(o, (torch.Tensor, np.ndarray)):
-            return conv(o.tolist())
-        if isinstance(o, (np.floating, np.integer, np.bool_)):
-            return conv(o.item())
-        if isinstance(o, float) and not math.isfinite(o):
-            return nonfinite(o)
-        if isinstance(o, (str, int, float, bool)) or o is None:
-            return o
-        return repr(o)
-    return conv(obj)
+    """JSON-compatible copy (see :func:`torch_gvimp.files.plain`); non-finite floats become None."""
+    return plain(obj, nonfinite=nonfinite)
 
 
 def describe_problem(problem) -> dict:
@@ -178,25 +109,26 @@ def _solutions_json(solutions):
 def _summary(result, spec, solutions, files, version) -> dict:
     problem = result.problem
     costs = {k: [float(x) for x in v.detach().cpu()] for k, v in result.costs.items()}
-    settings = result.settings if isinstance(result.settings, dict) else {}
-    best = settings.get("best_index")          # the plan a multi-stage plan (plan_with_defaults) hands out
-    own = (settings.get("own_check") or {}).get("passed")
-    if (not isinstance(best, int) or isinstance(best, bool) or not 0 <= best < result.mean.shape[0]
-            or own is None or len(own) != result.mean.shape[0]):
+    report = result.report if result.report is not None and len(result.report.checks) == result.mean.shape[0] \
+        else None
+    if report is not None:                     # the plan a multi-stage plan (plan_with_defaults) hands out
+        best = report.best_index
+    else:
         best = int(torch.argmin(torch.nan_to_num(result.costs["total"].detach().cpu(), nan=math.inf)))
     out = {"torch_gvimp_version": version, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
            "files": files, "batch": result.mean.shape[0], "n_states": result.mean.shape[1],
            "state_dim": result.mean.shape[2], "iterations": result.iterations, "wall_time_s": result.wall_time,
            "final_temperature": result.temperature, "best": best, "costs": costs,
            "converged": [bool(x) for x in result.converged.cpu()]}
-    if "passed" in settings:
-        out["passed"] = bool(settings["passed"])
+    if report is not None:
+        out["passed"] = report.passed
     if problem is not None:
         out["collision_free"] = [bool(x) for x in result.collision_free.cpu()]
         out["clearance"] = [float(x) for x in result.clearance.cpu()]
     out["solutions"] = _solutions_json(solutions)
     out["problem"] = spec
     out["settings"] = {k: v for k, v in result.settings.items() if k != "spec"}
+    out["report"] = None if result.report is None else result.report.to_dict()
     return _json_safe(out)
 
 
@@ -262,6 +194,7 @@ def save_result(result, path, *, solutions=None, summary: bool | str = True, spe
     meta = {"format": FORMAT_VERSION, "torch_gvimp_version": version, "iterations": int(result.iterations),
             "temperature": result.temperature, "wall_time": result.wall_time,
             "settings": result.settings, "spec": spec, "stored_sdf": stored_sdf,
+            "report": None if result.report is None else result.report.to_dict(),
             "cost_keys": list(result.costs), "history_keys": list(result.history),
             "dtype": str(result.mean.dtype).replace("torch.", ""), "solutions": _solutions_json(solutions),
             "has_problem": problem is not None,
@@ -306,6 +239,16 @@ def _open(path):
     return data
 
 
+def _report(meta) -> PlanReport | None:
+    """The stored plan report: ``meta["report"]`` (format 2), or the same keys in ``settings``
+    (results of format 1, written before reports existed)."""
+    if int(meta.get("format", 1)) > FORMAT_VERSION:
+        raise ValueError(f"result format {meta['format']} is newer than this torch_gvimp reads ({FORMAT_VERSION}); "
+                         "upgrade torch_gvimp")
+    stored = meta.get("report")
+    return PlanReport.from_dict(stored if stored is not None else meta.get("settings"))
+
+
 def read_meta(path) -> dict:
     """The stored metadata of a result file: version, settings, problem description (``spec``),
     solutions, iterations, ... (without loading the arrays)."""
@@ -313,36 +256,78 @@ def read_meta(path) -> dict:
         return _unjson(json.loads(str(data["meta"])))
 
 
-def _rebuild_problem(spec, data, dtype, meta):
+def _robot_from_spec(r_spec):
+    """The robot of a stored description, from its constructor arguments."""
+    from .robots import URDFRobot, load
+    kw = {k: v for k, v in r_spec.items() if k not in ("name", "urdf")}
+    if "name" in r_spec:
+        return load(r_spec["name"], **kw)
+    if "urdf" in r_spec:
+        return URDFRobot(r_spec["urdf"], **kw)
+    raise ValueError(f"the stored robot {r_spec!r} names neither a shipped robot nor a URDF")
+
+
+def _scene_from_spec(s_spec, sdf):
+    """The scene of a stored description (:class:`~torch_gvimp.sdf.scene.SceneData`): a shipped
+    scene by name, an SDF file, or the stored geometry of primitives (:mod:`torch_gvimp.sdf.scene`),
+    its grid rebuilt unless ``sdf`` (the stored grid) is given."""
+    from .sdf import SDFGrid
+    from .sdf import scene as geometry
+    if "name" in s_spec:
+        from .scenes import load
+        s = load(s_spec["name"])
+        return geometry.SceneData(s.sdf, {"name": s.name}, geometry.box_obstacles(*s.boxes), s.name, s.description)
+    if "sdf" in s_spec and sdf is None:
+        sdf = SDFGrid.load(s_spec["sdf"])
+    geo = []
+    if "geometry" in s_spec:
+        try:                                  # geometry for pictures; a moved mesh just is not drawn
+            geo = geometry.from_plain(s_spec["geometry"])
+        except (ValueError, OSError):
+            geo = []
+        if sdf is None:
+            g = s_spec["primitives"]
+            sdf = geometry.build(geo, g["origin"], g["shape"], g["cell_size"])
+    if sdf is None:
+        raise ValueError("the result stores neither its SDF nor a scene description it can be rebuilt from")
+    return geometry.SceneData(sdf, s_spec, geo, "stored scene", "scene stored with the result")
+
+
+def _rebuild_problem(spec, data, dtype, meta, rebuild):
     from .problem import Problem
-    from .problem_file import build_robot, from_spec, robot_spec
     from .sdf import SDFGrid
     sdf = None
     if meta.get("stored_sdf"):
         sdf = SDFGrid(torch.from_numpy(data["sdf.values"]), data["sdf.origin"], float(data["sdf.cell_size"]))
     start = torch.from_numpy(data["start_state"])
     goal = torch.from_numpy(data["goal_state"])
-    if "planner" in spec:                            # from a problem file: rebuild its setup
-        spec = json.loads(json.dumps(spec))
-        if "urdf" in spec["robot"] and "spheres" not in spec["robot"] and meta.get("robot_spheres"):
-            spec["robot"]["spheres"] = meta["robot_spheres"]     # the fitted spheres: no refit
-        setup = from_spec(spec, sdf=sdf)
-        problem, scene = setup.problem, setup.scene
-        kw = dict(spec.get("problem", {}))
+    scene = None
+    if rebuild is not None and "planner" in spec:        # from a problem file: rebuild its setup
+        problem, scene = rebuild(spec, sdf, meta)
+        robot, sdf = problem.robot, problem.sdf
     else:
-        robot = build_robot(robot_spec(spec["robot"], os.getcwd(), "stored robot"), "stored robot")
-        if sdf is None:
-            raise ValueError("the result stores neither its SDF nor a scene description")
-        problem, scene = None, None
-        kw = dict(spec.get("problem", {}))
-    robot = problem.robot if problem is not None else robot
-    sdf = problem.sdf if problem is not None else sdf
+        r_spec = dict(spec["robot"])
+        if "urdf" in r_spec and "spheres" not in r_spec and meta.get("robot_spheres"):
+            r_spec["spheres"] = meta["robot_spheres"]       # the fitted spheres: no refit
+        robot = _robot_from_spec(r_spec)
+        if spec.get("scene", {}).get("stored"):       # described by describe_problem: the grid is stored
+            if sdf is None:
+                raise ValueError("the result stores neither its SDF nor a scene description")
+        else:
+            scene = _scene_from_spec(spec["scene"], sdf)
+            sdf = scene.sdf
+    kw = dict(spec.get("problem", {}))
     problem = Problem(robot, sdf, start.to(dtype), goal.to(dtype), dtype=dtype, warn_collisions=False, **kw)
     return problem, scene
 
 
-def load_result(path):
+def load_result(path, *, rebuild=None):
     """Restore a result written by :func:`save_result`: a :class:`~torch_gvimp.PlanResult`.
+
+    ``rebuild(spec, sdf, meta) → (problem, scene)`` rebuilds a result planned from a problem file
+    with its scene (:func:`torch_gvimp.workflow.load_result` passes the problem-file layer's);
+    without it the problem is rebuilt from the stored constructor arguments (robot, SDF or scene
+    geometry, Problem settings) and ``scene`` is None.
 
     Every stored array comes back with its dtype (on the CPU); ``settings`` holds what was saved
     (with ``settings["spec"]``, the problem description, when there was one) and the result's
@@ -357,7 +342,6 @@ def load_result(path):
     Raises:
         FileNotFoundError: no file at ``path``. ValueError: not a torch_gvimp result.
     """
-    from .gvi import PlanResult
     from .linalg import BlockTridiag
     with _open(path) as data:
         meta = _unjson(json.loads(str(data["meta"])))
@@ -370,7 +354,7 @@ def load_result(path):
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    problem, scene = _rebuild_problem(spec, data, dtype, meta)
+                    problem, scene = _rebuild_problem(spec, data, dtype, meta, rebuild)
             except (ValueError, FileNotFoundError, KeyError, TypeError) as err:
                 warnings.warn(f"{path}: could not rebuild the problem ({err}); the result has problem=None, so "
                               "collision_free and clearance are unavailable", UserWarning, stacklevel=2)
@@ -380,7 +364,7 @@ def load_result(path):
                         marginal_covariances=t["marginal_covariances"], costs=costs, history=history,
                         converged=t["converged"], iterations=int(meta["iterations"]), problem=problem,
                         temperature=meta["temperature"], wall_time=meta["wall_time"], settings=meta["settings"],
-                        cov_lower=t.get("cov_lower"))
+                        cov_lower=t.get("cov_lower"), report=_report(meta))
     result.meta = meta
     result.scene = scene
     result.solutions = meta.get("solutions")

@@ -9,22 +9,27 @@ import warnings
 
 import torch
 
+from . import checks
 from .factors import (BoundaryFactor, GPPriorFactor, JointLimitFactor, ObstacleFactor, StateFactor, Taps,
                       VelocityLimitFactor)
 
 __all__ = ["Problem"]
 
 
+#: most support states a Problem takes (more is not what this planner is meant for)
+MAX_STATES = 10_000
+
+
 def _is_tensor_like(x):
     return isinstance(x, torch.Tensor)
 
 
-def _check_positive(name, value, fix):
-    v = torch.as_tensor(value).detach()
-    if not torch.isfinite(v).all():
-        raise ValueError(f"{name} must be finite, got {value!r}: {fix}")
-    if (v <= 0).any():
-        raise ValueError(f"{name} must be > 0, got {value!r}: {fix}")
+def _check_joint_limits_form(value):
+    if value is None or value is False or isinstance(value, str) and value == "auto":
+        return
+    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 2:
+        raise checks.SettingError("joint_limits", f"must be 'auto', None or a (lower, upper) pair, got {value!r}",
+                                  "'auto' takes the robot's limits")
 
 
 class Problem:
@@ -63,29 +68,21 @@ class Problem:
         (15, 2, 4)
     """
 
-    def __init__(self, robot, sdf, start, goal, n_states: int = 15, total_time: float = 2.5, qc=0.8,
-                 sigma_obs=0.0035, epsilon=0.7, boundary_cov=1e-4, *, goal_cov=None, interpolation: int = 0,
-                 extra_factors=(), joint_limits="auto", limit_margin: float = 0.0, limit_sigma: float = 1e-6,
-                 velocity_limit=None, velocity_sigma: float = 1e-3, dtype=None, device=None,
+    def __init__(self, robot, sdf, start, goal, n_states: int = 15, total_time: float = 2.5, qc: float = 0.8,
+                 sigma_obs: float = 0.0035, epsilon: float = 0.7, boundary_cov: float = 1e-4, *,
+                 goal_cov: float | None = None, interpolation: int = 0, extra_factors=(),
+                 joint_limits: str | tuple | None = "auto", limit_margin: float = 0.0, limit_sigma: float = 1e-6,
+                 velocity_limit: float | list | None = None, velocity_sigma: float = 1e-3, dtype=None, device=None,
                  warn_collisions: bool = True):
         if dtype is None:
             dtype = start.dtype if _is_tensor_like(start) and start.is_floating_point() else torch.float64
         if device is None:
             device = start.device if _is_tensor_like(start) else torch.device("cpu")
         self.dtype, self.device = dtype, torch.device(device)
-        if not isinstance(n_states, int) or isinstance(n_states, bool) or n_states < 3:
-            raise ValueError(f"n_states must be an integer >= 3 (start, goal and at least one interior state), got {n_states!r}")
-        _check_positive("total_time", total_time, "give the trajectory duration in seconds, e.g. total_time=2.5")
-        _check_positive("qc", qc, "qc scales the GP prior's noise (Qc = qc·I), e.g. qc=0.8")
-        _check_positive("sigma_obs", sigma_obs, "sigma_obs is the obstacle factor's variance, e.g. sigma_obs=0.0035")
-        _check_positive("boundary_cov", boundary_cov, "boundary_cov is the start/goal covariance scale, e.g. 1e-4")
-        if goal_cov is not None:
-            _check_positive("goal_cov", goal_cov, "goal_cov is the goal covariance scale, e.g. 1e-4")
-        eps_t = torch.as_tensor(epsilon).detach()
-        if not torch.isfinite(eps_t).all() or (eps_t < 0).any():
-            raise ValueError(f"epsilon must be a finite distance >= 0, got {epsilon!r}: e.g. epsilon=0.7")
-        if not isinstance(interpolation, int) or interpolation < 0:
-            raise ValueError(f"interpolation must be an integer >= 0 (states per segment), got {interpolation!r}")
+        self.check_settings(n_states=n_states, total_time=total_time, qc=qc, sigma_obs=sigma_obs, epsilon=epsilon,
+                            boundary_cov=boundary_cov, goal_cov=goal_cov, interpolation=interpolation,
+                            joint_limits=joint_limits, limit_margin=limit_margin, limit_sigma=limit_sigma,
+                            velocity_limit=velocity_limit, velocity_sigma=velocity_sigma)
         for attr in ("dof", "workspace_dim", "sphere_centers", "sphere_radii"):
             if not hasattr(robot, attr):
                 raise ValueError(f"robot {robot!r} has no '{attr}': pass a PointRobot, URDFRobot or a Robot subclass")
@@ -110,7 +107,6 @@ class Problem:
         if self.start_state.shape[0] != self.goal_state.shape[0] and 1 not in (self.start_state.shape[0], self.goal_state.shape[0]):
             raise ValueError(f"start has batch {self.start_state.shape[0]} and goal has batch {self.goal_state.shape[0]}: "
                              "give both the same batch size (or one of them unbatched)")
-        self._check_limits()
 
         kw = dict(dtype=dtype, device=self.device)
         self.gp = GPPriorFactor(self.dt, qc, n, **kw)
@@ -133,20 +129,79 @@ class Problem:
         if warn_collisions:
             self._warn_boundary_collisions()
 
-    # ------------------------------------------------------------------ helpers
-    def _state(self, name: str, value) -> torch.Tensor:
-        n = self.dof
-        t = torch.as_tensor(value, dtype=self.dtype, device=self.device) if not _is_tensor_like(value) else value.to(dtype=self.dtype, device=self.device)
+    @staticmethod
+    def check_settings(**settings) -> None:
+        """Check the scalar settings among ``settings`` (the constructor's keyword arguments other
+        than robot, sdf, start, goal); the constructor calls it, and the problem-file layer calls it
+        before anything slow is built. Raises :class:`~torch_gvimp.checks.SettingError`."""
+        c = checks
+        rules = {
+            "n_states": lambda v: c.integer("n_states", v, 3, MAX_STATES, "start, goal and at least one interior state", 15),
+            "total_time": lambda v: c.positive("total_time", v, "the trajectory duration in seconds", 2.5),
+            "qc": lambda v: c.positive("qc", v, "qc scales the GP prior's noise Qc = qc·I", 0.8),
+            "sigma_obs": lambda v: c.positive("sigma_obs", v, "sigma_obs is the obstacle factor's variance σ_obs", 0.0035),
+            "epsilon": lambda v: c.nonnegative("epsilon", v, "the safety distance ε of the hinge (workspace units)", 0.1),
+            "boundary_cov": lambda v: c.positive("boundary_cov", v, "the start/goal covariance scale", "1.0e-4"),
+            "goal_cov": lambda v: c.optional_positive("goal_cov", v, "the goal covariance scale (None: boundary_cov)",
+                                                      "1.0e-4"),
+            "interpolation": lambda v: c.integer("interpolation", v, 0, None,
+                                                 "GP-interpolated collision states per segment", 2),
+            "limit_margin": lambda v: c.nonnegative("limit_margin", v, "margin inside the joint limits", 0.0),
+            "limit_sigma": lambda v: c.positive("limit_sigma", v, "σ of the joint-limit factor", "1.0e-6"),
+            "velocity_limit": lambda v: c.optional_positive("velocity_limit", v, "a max |q̇| per joint (or None)", 2.0),
+            "velocity_sigma": lambda v: c.positive("velocity_sigma", v, "σ of the velocity-limit factor", "1.0e-3"),
+            "joint_limits": _check_joint_limits_form,
+        }
+        for name, value in settings.items():
+            if name in rules:
+                rules[name](value)
+
+    @staticmethod
+    def check_boundary(robot, name: str, value, robot_name: str | None = None, *, dtype=torch.float64,
+                       device=None) -> torch.Tensor:
+        """A start or goal as (B, 2n) states (zero velocity added to (B, n) configurations),
+        checked: n or 2n finite values per row, and every joint inside the robot's limits (with
+        1e-9 slack). The constructor calls it; the problem-file layer calls it before the scene is
+        built. Raises :class:`~torch_gvimp.checks.SettingError` (``name`` is "start" or "goal")."""
+        n = robot.dof
+        t = value.to(dtype=dtype, device=device) if _is_tensor_like(value) else \
+            torch.as_tensor(value, dtype=dtype, device=device)
         if t.ndim == 1:
             t = t.unsqueeze(0)
+        who = f"robot {robot_name!r}" if robot_name else "the robot"
         if t.ndim != 2 or t.shape[-1] not in (n, 2 * n):
-            raise ValueError(f"{name} must have {n} joint values (or {2 * n} with velocities) for this {n}-DOF robot, "
-                             f"got shape {tuple(torch.as_tensor(value).shape)}")
+            names = getattr(robot, "joint_names", None)
+            joints = f" ({', '.join(names)})" if names else ""
+            got = f"{t.shape[-1]} value(s)" if t.ndim == 2 else f"shape {tuple(t.shape)}"
+            raise checks.SettingError(name, f"has {got} but {who} has {n} joints{joints}",
+                                      f"give {n} joint values (or {2 * n} with velocities)")
         if not torch.isfinite(t).all():
-            raise ValueError(f"{name} contains NaN or inf: {value!r}; give finite joint values")
+            raise checks.SettingError(name, "contains NaN or inf", "give finite joint values")
+        limits = getattr(robot, "joint_limits", None)
+        if limits is not None:
+            lo, hi = (torch.as_tensor(x).to(dtype=dtype, device=device) for x in limits)
+            q = t[:, :n]
+            bad = ((q < lo - 1e-9) | (q > hi + 1e-9))
+            if bad.any():
+                b, j = (int(i) for i in bad.nonzero()[0])
+                names = getattr(robot, "joint_names", None)
+                jn = names[j] if names else str(j)
+                raise checks.SettingError(name, f"joint {jn!r} = {float(q[b, j]):g} is outside its limits "
+                                                f"[{float(lo[j]):.4g}, {float(hi[j]):.4g}]", "move it inside the joint limits")
         if t.shape[-1] == n:
             t = torch.cat([t, torch.zeros_like(t)], -1)
         return t
+
+    def boundary_clearance(self) -> dict:
+        """{"start": (B,), "goal": (B,)} smallest sphere clearance sdf(c) − r of the start and goal
+        configurations (negative: the user's start or goal collides)."""
+        with torch.no_grad():
+            return {name: self.obstacle.clearance(s[:, : self.dof])
+                    for name, s in (("start", self.start_state), ("goal", self.goal_state))}
+
+    # ------------------------------------------------------------------ helpers
+    def _state(self, name: str, value) -> torch.Tensor:
+        return self.check_boundary(self.robot, name, value, dtype=self.dtype, device=self.device)
 
     def _limit_pair(self, joint_limits):
         if joint_limits is None or joint_limits is False:
@@ -166,29 +221,11 @@ class Problem:
             raise ValueError(f"joint_limits must be two ({self.dof},) tensors, got {tuple(lo.shape)} and {tuple(hi.shape)}")
         return lo, hi
 
-    def _check_limits(self):
-        limits = getattr(self.robot, "joint_limits", None)
-        if limits is None:
-            return
-        lo, hi = (torch.as_tensor(x).to(dtype=self.dtype, device=self.device) for x in limits)
-        for name, s in (("start", self.start_state), ("goal", self.goal_state)):
-            q = s[:, : self.dof]
-            bad = ((q < lo - 1e-9) | (q > hi + 1e-9)).any(0)
-            if bad.any():
-                j = int(bad.nonzero()[0])
-                names = getattr(self.robot, "joint_names", None)
-                jn = names[j] if names else str(j)
-                raise ValueError(f"{name} is outside the joint limits at joint {jn!r}: value "
-                                 f"{q[:, j].tolist()} not in [{lo[j].item():.4g}, {hi[j].item():.4g}]; "
-                                 "move it inside the limits")
-
     def _warn_boundary_collisions(self):
-        with torch.no_grad():
-            for name, s in (("start", self.start_state), ("goal", self.goal_state)):
-                c = self.obstacle.clearance(s[:, : self.dof])
-                if (c < 0).any():
-                    warnings.warn(f"the {name} configuration is in collision (sphere clearance {c.min().item():.4g}); "
-                                  "planning anyway", stacklevel=3)
+        for name, c in self.boundary_clearance().items():
+            if (c < 0).any():
+                warnings.warn(f"the {name} configuration is in collision (sphere clearance {c.min().item():.4g}); "
+                              "planning anyway", stacklevel=3)
 
     # ------------------------------------------------------------------ public
     @property
@@ -258,11 +295,11 @@ class Problem:
                 + self.goal_factor.expected_cost(mean, cov_diag))
 
     def taps_of(self, factor) -> Taps:
-        """The taps a state factor is evaluated at: its own when it defines ``taps_for(problem)``
-        (a pairwise factor on [x_i; x_{i+1}], or one tied to chosen support states, see
+        """The taps a state factor is evaluated at: its own when its ``taps_for(problem)`` gives
+        some (a pairwise factor on [x_i; x_{i+1}], or one tied to chosen support states, see
         :mod:`torch_gvimp.learn.custom`), else the problem's :attr:`taps`."""
-        own = getattr(factor, "taps_for", None)
-        return self.taps if own is None else own(self)
+        own = factor.taps_for(self)
+        return self.taps if own is None else own
 
     def state_cost(self, x: torch.Tensor) -> dict:
         """Σ ψ of the state factors at the taps of trajectories x (B, N, D): dict name → (B,)."""

@@ -1,8 +1,9 @@
 """Factors of the GVI-MP / GPMP2 factor graph: one object per kind, batched over B and N."""
+from .assembly import assemble
 from .gp import BoundaryFactor, GPPriorFactor, gp_covariance, gp_interpolation, gp_precision, gp_transition
 from .limits import JointLimitFactor, VelocityLimitFactor
 from .obstacle import ObstacleFactor, StateFactor
 from .taps import Taps
 
-__all__ = ["BoundaryFactor", "GPPriorFactor", "JointLimitFactor", "VelocityLimitFactor", "ObstacleFactor", "StateFactor", "Taps",
+__all__ = ["assemble", "BoundaryFactor", "GPPriorFactor", "JointLimitFactor", "VelocityLimitFactor", "ObstacleFactor", "StateFactor", "Taps",
            "gp_covariance", "gp_interpolation", "gp_precision", "gp_transition"]

@@ -12,18 +12,29 @@ __all__ = ["StateFactor", "ObstacleFactor"]
 
 
 class StateFactor:
-    """Base of factors ψ(z) of one tapped state.
+    """Base of factors ψ(z) of one tapped state: the protocol every solver reads.
 
-    Attributes:
-        name: cost part the factor is reported under ("collision", "limits", ...).
-        rows: how many leading coordinates of the state x = [q, q̇] it reads (n for q only, 2n for x).
+    A state factor declares (and solvers read nothing else):
+
+    - ``name``: cost part the factor is reported under ("collision", "limits", ...);
+    - ``rows``: how many leading coordinates of the state x = [q, q̇] it reads (n for q only, 2n for x);
+    - ``closed_form``: True when :meth:`gaussian_moments` gives E_q[ψ], E_q[∇ψ], E_q[∇²ψ] exactly
+      (the GVI evaluator then skips quadrature);
+    - ``quadrature``: a rule of its own, or None for the planner's;
+    - :meth:`taps_for`: the :class:`~torch_gvimp.factors.Taps` it is evaluated at, or None for the
+      problem's;
+    - :meth:`psi` (GVI) and :meth:`residual` (GPMP2's Gauss–Newton, with ψ = ½‖e‖²).
     """
 
     name: str = "custom"
     rows: int
-    #: True when the factor gives E_q[ψ], E_q[∇ψ] and E_q[∇²ψ] of a Gaussian marginal in closed
-    #: form (:meth:`gaussian_moments`); the evaluator then uses them instead of quadrature.
     closed_form: bool = False
+    quadrature = None
+
+    def taps_for(self, problem):
+        """The taps this factor is evaluated at (a :class:`~torch_gvimp.factors.Taps`), or None
+        for the problem's own (interior support states and GP-interpolated states)."""
+        return None
 
     def gaussian_moments(self, mean: torch.Tensor, cov: torch.Tensor, want_derivatives: bool = True):
         """Closed-form E[ψ] (...,), E[∇ψ] (..., r) and E[∇²ψ] (..., r, r) under z ~ N(mean, cov),

@@ -12,13 +12,15 @@ Shapes: B batch, N support states, D = 2n, J taps per segment.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 
-from ..gvi.planner import initial_means
-from ..gvi.result import PlanResult
+from .. import checks
+from ..factors import assemble
 from ..linalg import BlockTridiag
+from ..result import PlanResult
+from ..seeds import check_init_mean, line_and_bridges
 from ..threads import thread_budget
 
 __all__ = ["GPMP2", "map_cost"]
@@ -49,6 +51,18 @@ def _residual_jacobian(factor, z: torch.Tensor):
     if grads is None:
         grads = z.new_zeros(r, *z.shape)
     return e.detach(), grads.permute(1, 0, 2)
+
+
+def _gauss_newton_terms(problem, f, x):
+    """(factor, Jᵀe (B, N−1, J, r), JᵀJ (B, N−1, J, r, r)) of a least-squares state factor at its taps."""
+    taps = problem.taps_of(f)
+    mask = taps.mask.to(x.dtype)
+    z = taps.states(x)[..., : f.rows]                            # (B, N−1, J, rows)
+    shape = z.shape[:-1]
+    e, Jz = _residual_jacobian(f, z.reshape(-1, f.rows))
+    e = e.reshape(*shape, -1) * mask[..., None]
+    Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
+    return f, (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), Jz.mT @ Jz
 
 
 @dataclass
@@ -85,32 +99,25 @@ class GPMP2:
     callback: object = field(default=None, repr=False)
 
     def __post_init__(self):
-        if not isinstance(self.iterations, int) or self.iterations < 0:
-            raise ValueError(f"iterations must be an integer >= 0, got {self.iterations!r}")
-        if not self.damping > 0:
-            raise ValueError(f"damping must be > 0, got {self.damping!r}")
+        c = checks
+        c.integer("iterations", self.iterations, 0, c.MAX_ITERATIONS, "Levenberg–Marquardt iterations", 50)
+        c.positive("damping", self.damping, "initial Levenberg–Marquardt damping λ", "1.0e-5")
+        c.positive("damping_up", self.damping_up, "λ factor after a rejected step", 10)
+        c.positive("damping_down", self.damping_down, "λ divisor after an accepted step", 10)
+        c.positive("min_damping", self.min_damping, "lower bound on λ", "1.0e-9")
+        c.positive("max_damping", self.max_damping, "upper bound on λ", "1.0e8")
+        c.nonnegative("tol", self.tol, "relative cost decrease that stops an element", "1.0e-8")
+        if self.num_threads is not None:
+            c.integer("num_threads", self.num_threads, 0, None, "torch threads during the solve (0: leave torch's)", 1)
 
     def settings(self) -> dict:
-        return {"planner": "gpmp2", "iterations": self.iterations, "damping": self.damping, "tol": self.tol}
+        """Every constructor argument but the callback and the progress bar, plus ``planner: "gpmp2"``."""
+        return {"planner": "gpmp2", **{f.name: getattr(self, f.name) for f in fields(self)
+                                       if f.name not in ("callback", "progress")}}
 
     def gauss_newton(self, problem, x: torch.Tensor):
         """g (B, N, D) and the Gauss–Newton H (BlockTridiag) at trajectories x (B, N, D)."""
-        B, N, D = x.shape
-        diag, lower = problem.prior_precision(B)
-        lower = lower.clone()
-        g = problem.prior_gradient(x)
-        for f in problem.state_factors:
-            taps = problem.taps_of(f)
-            mask = taps.mask.to(x.dtype)
-            z = taps.states(x)[..., : f.rows]                            # (B, N−1, J, rows)
-            shape = z.shape[:-1]
-            e, Jz = _residual_jacobian(f, z.reshape(-1, f.rows))
-            e = e.reshape(*shape, -1) * mask[..., None]
-            Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
-            gz = (Jz.mT @ e.unsqueeze(-1)).squeeze(-1)
-            Hz = Jz.mT @ Jz
-            gf, df, lf = taps.scatter(gz, Hz, f.rows)
-            g, diag, lower = g + gf, diag + df, lower + lf
+        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x) for f in problem.state_factors))
         return g, BlockTridiag(diag, lower)
 
     def solve(self, problem, init_mean: torch.Tensor | None = None, seeds: int = 1, generator=None,
@@ -128,13 +135,9 @@ class GPMP2:
     def _solve(self, problem, init_mean, seeds, generator, seed_std) -> PlanResult:
         t0 = time.perf_counter()
         if init_mean is None:
-            x = initial_means(problem, seeds, seed_std, generator)
+            x = line_and_bridges(problem, seeds, seed_std, generator)
         else:
-            x = torch.as_tensor(init_mean).to(dtype=problem.dtype, device=problem.device).detach().clone()
-            if x.ndim == 2:
-                x = x.unsqueeze(0)
-            if x.shape[1:] != (problem.n_states, problem.state_dim):
-                raise ValueError(f"init_mean must be (B, N, D) = (B, {problem.n_states}, {problem.state_dim}), got {tuple(x.shape)}")
+            x = check_init_mean(problem, init_mean).detach()
         B = x.shape[0]
         if problem.batch_size not in (1, B):
             problem = problem.repeat(B // problem.batch_size)

@@ -18,7 +18,9 @@ from dataclasses import dataclass, field, fields
 
 import torch
 
+from ..factors import assemble
 from ..linalg import BlockTridiag
+from ..quadrature import as_rule, default_quadrature
 
 __all__ = ["Evaluation", "evaluate", "objective", "DEFAULT_CHUNK_NODES"]
 
@@ -89,24 +91,13 @@ class Evaluation:
         """A copy with batch elements idx (index tensor) replaced by those of sub."""
         return self._map(lambda a, b: a.index_copy(0, idx, b), sub)
 
-    def select(self, mask: torch.Tensor, other: "Evaluation") -> "Evaluation":
-        """Per batch element: self where mask (B,), else other."""
-        def w(a, b):
-            m = mask.reshape(-1, *([1] * (a.ndim - 1)))
-            return torch.where(m, a, b)
-        moments = None
-        if self.moments is not None and other.moments is not None:
-            moments = [_map_moments(w, a, b) for a, b in zip(self.moments, other.moments)]
-        return Evaluation({k: w(v, other.costs[k]) for k, v in self.costs.items()}, w(self.ok, other.ok),
-                          w(self.cov_diag, other.cov_diag), w(self.cov_lower, other.cov_lower), moments)
-
 
 def _factor_moments(problem, factor, mean, cov_diag, cov_lower, rule, want_moments: bool, chunk_nodes: int):
     """E[ψ] per tap (B, N−1, J) and, if asked, the moments for the derivatives."""
     taps = problem.taps_of(factor)
-    rule = getattr(factor, "quadrature", None) or rule                  # a factor may bring its own rule
+    rule = factor.quadrature or rule                                    # a factor may bring its own rule
     zm, zc = taps.marginals(mean, cov_diag, cov_lower, factor.rows)      # (B, S, J, r), (B, S, J, r, r)
-    if getattr(factor, "closed_form", False):                             # exact, no quadrature
+    if factor.closed_form:                                                # exact, no quadrature
         mask = taps.mask.to(mean.dtype)                                   # (S, J)
         e, g, h = factor.gaussian_moments(zm, zc, want_moments)
         e = e * mask
@@ -215,38 +206,35 @@ def psd_part(H: torch.Tensor) -> torch.Tensor:
     return _PSDPart.apply(0.5 * (H + H.mT))
 
 
+def _tap_derivatives(f, m, hessian, like):
+    """(factor, g_z, H_z) of one state factor from its moments: the closed forms of a
+    ``closed_form`` factor (exact E[∇ψ], E[∇²ψ], PSD for a convex ψ), else
+    g_z = L⁻ᵀ Eξ and H_z = L⁻ᵀ (Eξξ − E·I) L⁻¹ (its PSD part under ``hessian="psd"``)."""
+    if isinstance(m, ClosedMoments):
+        return f, m.grad, m.hess
+    eye = torch.eye(f.rows, dtype=like.dtype, device=like.device)
+    gz = torch.linalg.solve_triangular(m.scale_tril.mT, m.e_xi.unsqueeze(-1), upper=True).squeeze(-1)
+    inner = m.e_xixi - m.e[..., None, None] * eye
+    Linv = torch.linalg.solve_triangular(m.scale_tril, eye.expand_as(m.scale_tril), upper=False)
+    Hz = Linv.mT @ inner @ Linv
+    Hz = 0.5 * (Hz + Hz.mT)
+    if hessian == "psd":
+        Hz = psd_part(Hz)
+    return f, gz, Hz
+
+
 def natural_gradient(problem, mean: torch.Tensor, ev: Evaluation, temperature, hessian: str = "psd"):
     """g = (1/T) Σ M_kᵀ g_k and H = (1/T) Σ M_kᵀ H_k M_k (block-tridiagonal) at an evaluation.
 
     hessian: "psd" replaces each state factor's H_z by its PSD part before assembly (SPEC §1's
     default), "stein" keeps the plain quadrature Hessian of the paper.
     Returns g (B, N, D) and H (BlockTridiag)."""
-    B = mean.shape[0]
     invT = 1.0 / torch.as_tensor(temperature, dtype=mean.dtype, device=mean.device)
     invT_b = invT.reshape(-1, 1, 1) if invT.ndim else invT
-    diag, lower = problem.prior_precision(B)
-    g = problem.prior_gradient(mean)
-    lower = lower.clone()
-    for f, m in zip(problem.state_factors, ev.moments):
-        r = f.rows
-        if isinstance(m, ClosedMoments):            # exact E[∇ψ], E[∇²ψ] (PSD for a convex ψ)
-            gf, df, lf = problem.taps_of(f).scatter(m.grad, m.hess, r)
-            g, diag, lower = g + gf, diag + df, lower + lf
-            continue
-        eye = torch.eye(r, dtype=mean.dtype, device=mean.device)
-        gz = torch.linalg.solve_triangular(m.scale_tril.mT, m.e_xi.unsqueeze(-1), upper=True).squeeze(-1)
-        inner = m.e_xixi - m.e[..., None, None] * eye
-        Linv = torch.linalg.solve_triangular(m.scale_tril, eye.expand_as(m.scale_tril), upper=False)
-        Hz = Linv.mT @ inner @ Linv
-        Hz = 0.5 * (Hz + Hz.mT)
-        if hessian == "psd":
-            Hz = psd_part(Hz)
-        elif hessian != "stein":
-            raise ValueError(f"hessian must be 'psd' or 'stein', got {hessian!r}")
-        gf, df, lf = problem.taps_of(f).scatter(gz, Hz, r)
-        g = g + gf
-        diag = diag + df
-        lower = lower + lf
+    if hessian not in ("psd", "stein"):
+        raise ValueError(f"hessian must be 'psd' or 'stein', got {hessian!r}")
+    g, diag, lower = assemble(problem, mean, (_tap_derivatives(f, m, hessian, mean)
+                                              for f, m in zip(problem.state_factors, ev.moments)))
     g = g * invT_b
     s4 = invT.reshape(-1, 1, 1, 1) if invT.ndim else invT
     return g, BlockTridiag(diag * s4, lower * s4)
@@ -278,9 +266,6 @@ def objective(problem, mean: torch.Tensor, precision: BlockTridiag, temperature=
         >>> sorted(parts)
         ['collision', 'entropy', 'prior', 'total']
     """
-    from ..quadrature import as_rule
-    from .planner import default_quadrature
-
     if temperature is None or not torch.all(torch.as_tensor(temperature) > 0):
         raise ValueError(f"temperature must be > 0, got {temperature!r}")
     if mean.ndim == 2:

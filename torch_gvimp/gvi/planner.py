@@ -13,52 +13,19 @@ temperature planning, then high temperature re-planning).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 
+from .. import checks
 from ..linalg import BlockTridiag
-from ..quadrature import GaussHermite, QuadratureRule, SphericalCubature, as_rule
-from .evaluate import DEFAULT_CHUNK_NODES, evaluate, natural_gradient
+from ..quadrature import QuadratureRule, as_rule, default_quadrature
+from ..result import PlanResult
+from ..seeds import check_init_mean, line_and_bridges
 from ..threads import thread_budget
-from .result import PlanResult
+from .evaluate import DEFAULT_CHUNK_NODES, evaluate, natural_gradient
 
-__all__ = ["GVIPlanner", "default_quadrature", "bridge_samples", "initial_means"]
-
-
-def default_quadrature(dof: int) -> QuadratureRule:
-    """GaussHermite(6) for up to 3 dof (36 nodes in 2-D), SphericalCubature() above (degree 3,
-    2n nodes, all weights positive).
-
-    Why not SparseGrid(2), which is exact to the same degree with 2n + 1 nodes: its centre weight
-    is 1 − n (−6 in 7-D), and with negative weights the quadrature of a nonnegative hinge cost can
-    turn negative and the assembled Hessian loses its meaning; on ``wam_desk`` the sparse grid
-    ends 6 cm in collision while the spherical rule ends 15 cm clear (scripts/bench.py reports
-    both)."""
-    return GaussHermite(degree=6) if dof <= 3 else SphericalCubature()
-
-
-def bridge_samples(problem, k: int, generator=None) -> torch.Tensor:
-    """k zero-mean samples of the GP prior bridge (GP + boundary factors with zero targets):
-    (k, N, D). Added to the straight line they give smooth random initialisations that keep the
-    start and goal."""
-    diag, lower = problem.prior_precision(1)
-    chol = BlockTridiag(diag, lower).factor()
-    eps = torch.randn(1, k, problem.n_states, problem.state_dim, generator=generator,
-                      dtype=problem.dtype).to(problem.device)
-    return chol.sample(eps)[0]
-
-
-def initial_means(problem, seeds: int, seed_std: float = 1.0, generator=None) -> torch.Tensor:
-    """(Bp·seeds, N, D): per problem, the straight line first, then straight line + seed_std ×
-    bridge samples."""
-    line = problem.straight_line()                                  # (Bp, N, D)
-    if seeds == 1:
-        return line
-    noise = bridge_samples(problem, line.shape[0] * (seeds - 1), generator)
-    noise = noise.reshape(line.shape[0], seeds - 1, *line.shape[1:]) * seed_std
-    x = torch.cat([line.unsqueeze(1), line.unsqueeze(1) + noise], 1)
-    return x.reshape(-1, *line.shape[1:])
+__all__ = ["GVIPlanner"]
 
 
 @dataclass
@@ -115,26 +82,28 @@ class GVIPlanner:
     callback: object = field(default=None, repr=False)
 
     def __post_init__(self):
-        for name in ("temperature",):
-            v = getattr(self, name)
-            if not (v > 0):
-                raise ValueError(f"{name} must be > 0, got {v!r}")
-        if self.high_temperature is not None and not (self.high_temperature > 0):
-            raise ValueError(f"high_temperature must be > 0 (or None), got {self.high_temperature!r}")
-        if not isinstance(self.iterations, int) or self.iterations < 0:
-            raise ValueError(f"iterations must be an integer >= 0, got {self.iterations!r}")
-        if not isinstance(self.low_temp_iterations, int) or self.low_temp_iterations < 0:
-            raise ValueError(f"low_temp_iterations must be an integer >= 0, got {self.low_temp_iterations!r}")
-        if not (0 < self.step_size <= 1):
-            raise ValueError(f"step_size must be in (0, 1], got {self.step_size!r}")
-        if not isinstance(self.backtracks, int) or self.backtracks < 1:
-            raise ValueError(f"backtracks must be an integer >= 1, got {self.backtracks!r}")
-        if not (self.init_precision > 0):
-            raise ValueError(f"init_precision must be > 0, got {self.init_precision!r}")
-        if self.hessian not in ("psd", "stein"):
-            raise ValueError(f"hessian must be 'psd' or 'stein', got {self.hessian!r}")
+        c = checks
+        c.positive("temperature", self.temperature, "the temperature T of the first phase", 10)
+        c.optional_positive("high_temperature", self.high_temperature,
+                            "the temperature of the re-planning phase (or None to stay at temperature)", 100)
+        c.integer("low_temp_iterations", self.low_temp_iterations, 0, None, "iterations at the low temperature", 6)
+        c.integer("iterations", self.iterations, 0, c.MAX_ITERATIONS, "total iterations", 15)
+        c.unit_step("step_size", self.step_size, "backtracking tries step_size, step_size², ...", 0.45)
+        c.integer("backtracks", self.backtracks, 1, None, "step sizes tried per iteration", 10)
+        c.positive("init_precision", self.init_precision, "Λ₀ = init_precision·I", 20)
+        c.choice("hessian", self.hessian, ("psd", "stein"),
+                 "psd (the default, robust) or stein (the paper's plain quadrature Hessian)")
+        c.nonnegative("tol", self.tol, "convergence tolerance", "1.0e-10")
+        c.nonnegative("seed_std", self.seed_std, "scale of the GP-bridge perturbations", 1.0)
+        c.integer("chunk_nodes", self.chunk_nodes, 1, None, "quadrature nodes per robot/SDF call", DEFAULT_CHUNK_NODES)
+        if self.num_threads is not None:
+            c.integer("num_threads", self.num_threads, 0, None, "torch threads during the solve (0: leave torch's)", 1)
         if self.quadrature is not None:
-            self.quadrature = as_rule(self.quadrature)
+            try:
+                self.quadrature = as_rule(self.quadrature)
+            except ValueError:
+                raise c.SettingError("quadrature", f"unknown quadrature rule {self.quadrature!r}",
+                                     "use gh<degree> (e.g. gh6), sparse<level> (e.g. sparse2) or sphere3") from None
 
     # ------------------------------------------------------------------ schedule
     def temperature_at(self, it: int) -> float:
@@ -147,10 +116,11 @@ class GVIPlanner:
         return self.quadrature if self.quadrature is not None else default_quadrature(problem.dof)
 
     def settings(self) -> dict:
-        return {"temperature": self.temperature, "high_temperature": self.high_temperature,
-                "low_temp_iterations": self.low_temp_iterations, "iterations": self.iterations,
-                "step_size": self.step_size, "backtracks": self.backtracks, "quadrature": repr(self.quadrature),
-                "init_precision": self.init_precision, "hessian": self.hessian, "tol": self.tol}
+        """Every constructor argument but the callback and the progress bar, as plain data (the
+        quadrature rule by its repr): what a saved result records about its planner."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("callback", "progress")}
+        out["quadrature"] = repr(self.quadrature)
+        return out
 
     # ------------------------------------------------------------------ solve
     def solve(self, problem, seeds: int = 1, init_mean: torch.Tensor | None = None,
@@ -178,9 +148,9 @@ class GVIPlanner:
         t0 = time.perf_counter()
         dtype, device = problem.dtype, problem.device
         if init_mean is None:
-            mean = initial_means(problem, seeds, self.seed_std, generator)
+            mean = line_and_bridges(problem, seeds, self.seed_std, generator)
         else:
-            mean = self._check_init_mean(problem, init_mean)
+            mean = check_init_mean(problem, init_mean)
         B, N, D = mean.shape
         if problem.batch_size not in (1, B):
             if B % problem.batch_size:
@@ -237,20 +207,6 @@ class GVIPlanner:
         return PlanResult(mean=mean, precision=prec, marginal_covariances=ev.cov_diag, costs=ev.costs, history=history,
                           converged=converged, iterations=it_done, problem=problem, temperature=T,
                           wall_time=time.perf_counter() - t0, settings=self.settings(), cov_lower=ev.cov_lower)
-
-    def _check_init_mean(self, problem, init_mean):
-        x = torch.as_tensor(init_mean).to(dtype=problem.dtype, device=problem.device)
-        if x.ndim == 2:
-            x = x.unsqueeze(0)
-        N, n = problem.n_states, problem.dof
-        if x.ndim != 3 or x.shape[1] != N or x.shape[2] not in (n, 2 * n):
-            raise ValueError(f"init_mean must be (B, N, D) = (B, {N}, {2 * n}) or (B, {N}, {n}), got {tuple(x.shape)}")
-        if not torch.isfinite(x).all():
-            raise ValueError("init_mean contains NaN or inf")
-        if x.shape[2] == n:
-            v = torch.gradient(x, spacing=problem.dt, dim=1)[0]
-            x = torch.cat([x, v], -1)
-        return x.clone()
 
     def _step_direction(self, problem, mean, prec, ev, T):
         g, H = natural_gradient(problem, mean, ev, T, self.hessian)

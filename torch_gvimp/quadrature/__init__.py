@@ -6,6 +6,7 @@ from torch_gvimp.quadrature.rules import (
     SparseGrid,
     SphericalCubature,
     as_rule,
+    default_quadrature,
 )
 
-__all__ = ["QuadratureRule", "GaussHermite", "SparseGrid", "SphericalCubature", "as_rule"]
+__all__ = ["QuadratureRule", "GaussHermite", "SparseGrid", "SphericalCubature", "as_rule", "default_quadrature"]

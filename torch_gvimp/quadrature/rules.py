@@ -419,3 +419,15 @@ def as_rule(spec) -> QuadratureRule:
             if kind in ("gh", "sparse") and number and int(number) >= 1:
                 return GaussHermite(int(number)) if kind == "gh" else SparseGrid(int(number))
     raise ValueError(f"as_rule: cannot make a quadrature rule from {spec!r}; expected {_SPEC_FORMS}")
+
+
+def default_quadrature(dof: int) -> QuadratureRule:
+    """GaussHermite(6) for up to 3 dof (36 nodes in 2-D), SphericalCubature() above (degree 3,
+    2n nodes, all weights positive).
+
+    Why not SparseGrid(2), which is exact to the same degree with 2n + 1 nodes: its centre weight
+    is 1 − n (−6 in 7-D), and with negative weights the quadrature of a nonnegative hinge cost can
+    turn negative and the assembled Hessian loses its meaning; on ``wam_desk`` the sparse grid
+    ends 6 cm in collision while the spherical rule ends 15 cm clear (scripts/bench.py reports
+    both)."""
+    return GaussHermite(degree=6) if dof <= 3 else SphericalCubature()

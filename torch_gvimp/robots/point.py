@@ -6,6 +6,8 @@ import math
 
 import torch
 
+from .. import checks
+
 from .base import Robot
 
 
@@ -24,12 +26,7 @@ class PointRobot(Robot):
     def __init__(self, dim: int = 2, radius: float = 1.0):
         if isinstance(dim, bool) or dim not in (2, 3):
             raise ValueError(f"PointRobot: dim must be 2 or 3, got {dim!r}")
-        try:
-            radius = float(radius)
-        except (TypeError, ValueError):
-            raise ValueError(f"PointRobot: radius must be a number > 0, got {radius!r}") from None
-        if not math.isfinite(radius) or radius <= 0.0:
-            raise ValueError(f"PointRobot: radius must be finite and > 0, got {radius!r}")
+        radius = float(checks.positive("radius", radius, "the point robot's sphere radius", 0.5))
         names = ["x", "y", "z"][:dim]
         super().__init__(radii=[radius], joint_names=names, workspace_dim=dim, joint_limits=None)
         self.radius = radius
