@@ -177,7 +177,7 @@ def run_gpmp2(problem, K: int, gen_seed: int, solver=None):
     gen = torch.Generator().manual_seed(gen_seed)
     solver = solver or tg.GPMP2()
     t0, c0 = time.perf_counter(), time.process_time()    # the seeds' construction is timed for both
-    res = solver.solve(problem, init_mean=tg.seeds.for_strategy(problem, K, gen))
+    res = solver.solve(problem, init_mean=tg.seeds.for_strategy(problem, K, gen, tgd.strategy_defaults(problem.robot)))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     b = int(torch.argmin(res.costs["total"]))
     return res.mean[b:b + 1], wall, cpu, bool(res.collision_free[b]), res

@@ -456,7 +456,7 @@ def test_wam_desk_without_flags_is_what_the_success_rate_benchmark_measures(monk
         workflow.solve(setup)
     assert seen["problem"] is setup.problem and seen["planner"] is setup.planner and seen["seeds"] == 4
     assert seen["strategy"] == tgd.strategy_defaults("wam")
-    assert torch.equal(seen["init_mean"], seeds.for_strategy(setup.problem, 4, torch.Generator().manual_seed(0)))
+    assert torch.equal(seen["init_mean"], seeds.for_strategy(setup.problem, 4, torch.Generator().manual_seed(0), setup.strategy))
 
 
 def test_setup_solve_equals_plan_with_defaults_called_directly():

@@ -240,7 +240,7 @@ def test_a_numba_failure_falls_back_to_the_torch_recursions_with_one_warning(mon
     def broken():
         raise RuntimeError("no LLVM here")
     monkeypatch.setattr(fastcpu, "_NUMBA", True)
-    monkeypatch.setattr(fastcpu, "_checked", False)
+    monkeypatch.setattr(fastcpu, "_ready", fastcpu.loader(fastcpu._warm, "CPU kernels", "the torch recursions"))
     monkeypatch.setattr(fastcpu, "warm_up", broken)
     with pytest.warns(RuntimeWarning, match="numba CPU kernels could not be loaded"):
         f = A.factor()

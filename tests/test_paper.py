@@ -181,7 +181,7 @@ def test_e_exploration(run):
     assert P["gvi_r1.5_stein"]["route"] == "go-around"
     assert P["gpmp2_r0.5"]["route"] == "go-through" and P["gpmp2_r0.5"]["collision_free"]
     assert P["gpmp2_r1.5"]["route"] == "go-through" and not P["gpmp2_r1.5"]["collision_free"]
-    # with the library's default damping λ0 = 1e-2 GPMP2 keeps the go-around plan (docs/paper.md)
+    # with the damping λ0 = 1e-2 (the library's default is GTSAM's 1e-5) GPMP2 keeps the go-around plan (docs/paper.md)
     assert P["gpmp2_r0.5_lm1e-2"]["route"] == "go-around"
     sweep = run[1]["exploration"]["sweep"]["routes"]
     assert set(sweep["gvi_r1.5"]) == {"go-around"} and set(sweep["gpmp2_r0.5"]) == {"go-through"}

@@ -32,10 +32,17 @@ def test_sequential_and_cyclic_factorisations_give_the_same_plan(scene, monkeypa
     p = scene.make_problem(2, warn_collisions=False, n_states=30)
     planner = scene.make_planner(iterations=5, low_temp_iterations=3)
     import torch_gvimp.linalg.blocktridiag as bt
+    import torch_gvimp.linalg.cyclic as cyclic
+    monkeypatch.setattr(bt.fastcpu, "_NUMBA", False)       # the torch paths, where "auto" picks by size
+    calls = []
+    real = cyclic.cyclic_reduction
+    monkeypatch.setattr(cyclic, "cyclic_reduction", lambda *a: calls.append(1) or real(*a))
     monkeypatch.setattr(bt, "CYCLIC_MIN_BLOCKS", 10_000)
     seq = planner.solve(p)
+    assert not calls                                          # sequential block Cholesky only
     monkeypatch.setattr(bt, "CYCLIC_MIN_BLOCKS", 2)
     cyc = planner.solve(p)
+    assert calls                                              # the cyclic reduction did run
     assert torch.allclose(seq.mean, cyc.mean, rtol=1e-9, atol=1e-9)
     assert torch.allclose(seq.marginal_covariances, cyc.marginal_covariances, rtol=1e-8, atol=1e-10)
 

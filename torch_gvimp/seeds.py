@@ -201,16 +201,13 @@ def inside_limits(problem, means: torch.Tensor, base: torch.Tensor | None = None
     return base + alpha[:, None, None] * (means - base)
 
 
-def for_strategy(problem, k: int, generator=None, strategy=None) -> torch.Tensor:
+def for_strategy(problem, k: int, generator, strategy) -> torch.Tensor:
     """(k, N, D) round-0 means of :func:`torch_gvimp.defaults.plan_with_defaults` (give the same
     ones to GPMP2 for a fair comparison): the straight line first, then per ``strategy.init``
     GP-bridge perturbations (:func:`line_and_bridges`, "bridge") or the mix of :func:`mixed`
     ("mixed"), each pulled inside the joint limits when ``strategy.keep_inside_limits``
-    (:func:`inside_limits`). ``strategy`` is a :class:`~torch_gvimp.defaults.Strategy` (default:
-    the robot's)."""
-    if strategy is None:
-        from .defaults import strategy_defaults       # defaults sits above: only for the default value
-        strategy = strategy_defaults(problem.robot)
+    (:func:`inside_limits`). ``strategy`` is a :class:`~torch_gvimp.defaults.Strategy` (e.g.
+    ``defaults.strategy_defaults(robot)``)."""
     if strategy.init not in ("bridge", "mixed"):
         raise ValueError(f"init must be 'bridge' or 'mixed', got {strategy.init!r}")
     if strategy.init == "mixed" and k > 1:

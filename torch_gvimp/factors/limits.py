@@ -51,11 +51,8 @@ class JointLimitFactor(StateFactor):
         self.rows = lower.shape[0]
 
     def residual(self, q: torch.Tensor) -> torch.Tensor:
-        lo = (self.lower + self.margin).to(q)
-        hi = (self.upper - self.margin).to(q)
-        # where a limit is infinite the hinge is identically zero (nan-free: clamp the bound)
-        big = torch.finfo(q.dtype).max / 4
-        lo, hi = lo.clamp(min=-big), hi.clamp(max=big)
+        # where a limit is infinite the hinge is identically zero (its finite stand-in, see _bounds)
+        lo, hi, _ = self._bounds(q)
         return (torch.relu(lo - q) + torch.relu(q - hi)) / self.sigma ** 0.5
 
     closed_form = True

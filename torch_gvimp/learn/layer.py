@@ -116,11 +116,9 @@ class BatchedSDF:
         offsets = torch.tensor(self._offsets, dtype=torch.int64, device=points.device)
         flat = self.values.to(**like).reshape(-1)
         corner = flat[base.unsqueeze(-1) + offsets]                               # (B', M, 2^d)
-        w = None
-        for a in range(d):
-            f = torch.stack((1 - t[..., a], t[..., a]), -1)
-            w = f if w is None else (w.unsqueeze(-1) * f.unsqueeze(-2)).reshape(*f.shape[:-1], -1)
-        return (w * corner).sum(-1).reshape(lead)
+        # the one multilinear interpolation of SDFGrid, on (2^d, B'·M) corners and (d, B'·M) fractions
+        v = SDFGrid._lerp(corner.reshape(-1, 2 ** d).T, t.reshape(-1, d).T)
+        return v.reshape(lead)
 
     def __repr__(self):
         return f"BatchedSDF(B={self.batch_size}, shape={self.shape}, cell_size={self.cell_size})"

@@ -23,7 +23,7 @@ import os
 import numpy as np
 import torch
 
-__all__ = ["available", "usable", "factor", "logdet", "solve", "solve_upper", "selected_inverse", "warm_up"]
+__all__ = ["available", "usable", "factor", "solve", "selected_inverse", "warm_up", "loader"]
 
 # numba itself is imported on first use (linalg/_kernels.py), not here: it costs ~0.7 s
 _NUMBA = not os.environ.get("TORCH_GVIMP_NO_NUMBA") and importlib.util.find_spec("numba") is not None
@@ -65,21 +65,32 @@ def usable(*tensors: torch.Tensor) -> bool:
     return _ready()
 
 
-_checked = False
+def loader(warm, what: str, fallback: str):
+    """A ``ready()`` for a family of numba kernels: the first call runs ``warm()`` (load or compile
+    them); if that fails it warns once ("the numba {what} could not be loaded ...; using
+    {fallback}") and every later call returns False, so the torch path stays in charge. Used by
+    these kernels and by :mod:`torch_gvimp.sdf.fastcpu`."""
+    state = {"checked": False, "ok": False}
+
+    def ready() -> bool:
+        if not state["checked"]:
+            state["checked"] = True
+            try:
+                warm()
+                state["ok"] = True
+            except Exception as err:                  # pragma: no cover - a broken numba install
+                import warnings
+                warnings.warn(f"torch_gvimp: the numba {what} could not be loaded ({err!r}); using {fallback} "
+                              "(set TORCH_GVIMP_NO_NUMBA=1 to silence this)", RuntimeWarning, stacklevel=3)
+        return state["ok"] and _NUMBA
+    return ready
 
 
-def _ready() -> bool:
-    global _NUMBA, _checked
-    if not _checked:
-        _checked = True
-        try:
-            warm_up()
-        except Exception as err:                      # pragma: no cover - a broken numba install
-            _NUMBA = False
-            import warnings
-            warnings.warn(f"torch_gvimp: the numba CPU kernels could not be loaded ({err!r}); using the torch "
-                          "recursions (set TORCH_GVIMP_NO_NUMBA=1 to silence this)", RuntimeWarning, stacklevel=3)
-    return _NUMBA
+def _warm():
+    warm_up()
+
+
+_ready = loader(_warm, "CPU kernels", "the torch recursions")
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
@@ -112,11 +123,6 @@ def solve(Linv: torch.Tensor, C: torch.Tensor, b: torch.Tensor, part: str = "bot
     return out
 
 
-def solve_upper(Linv: torch.Tensor, C: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    """L⁻ᵀ y, y (B, N, D, K)."""
-    return solve(Linv, C, y, "upper")
-
-
 def selected_inverse(Linv: torch.Tensor, C: torch.Tensor):
     """(Σ[i,i] (B, N, D, D), Σ[i+1,i] (B, N−1, D, D))."""
     B, N, D, _ = Linv.shape
@@ -128,7 +134,3 @@ def selected_inverse(Linv: torch.Tensor, C: torch.Tensor):
     return Sd, Sl
 
 
-def logdet(Ld: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:
-    """2 Σ log diag(L): (B,), NaN where not positive definite."""
-    ld = 2.0 * torch.diagonal(Ld, dim1=-2, dim2=-1).log().sum((-1, -2))
-    return torch.where(ok, ld, torch.full_like(ld, float("nan")))

@@ -14,12 +14,13 @@ them (this module never imports the grid, so the layering stays one way).
 
 from __future__ import annotations
 
-import contextlib
 import math
 import warnings
 
 import numpy as np
 import torch
+
+from ..threads import thread_budget
 
 __all__ = [
     "box_signed_distance",
@@ -495,9 +496,8 @@ def _as_meshes(meshes):
     return meshes
 
 
-@contextlib.contextmanager
 def _one_thread():
-    """Run torch single-threaded inside the block, restoring the thread count afterwards.
+    """Run torch single-threaded inside the block (:func:`torch_gvimp.threads.thread_budget`).
 
     The mesh builder issues thousands of mid-sized torch ops; with several intra-op threads each
     op ends in a barrier, and on a loaded machine (the 2-core development box shared with other
@@ -505,12 +505,7 @@ def _one_thread():
     2 threads against 21 s with 1. Single-threaded it is predictable; the bulk of the work (the
     distance transform) is single-threaded scipy anyway.
     """
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
+    return thread_budget(1, 0, "cpu")
 
 
 def mesh_grid_values(meshes, origin, shape, cell_size, band=2.0, passes=8):

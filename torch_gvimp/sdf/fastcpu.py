@@ -10,26 +10,9 @@ from __future__ import annotations
 
 import torch
 
-from ..linalg.fastcpu import available, usable
+from ..linalg.fastcpu import available, loader, usable
 
 __all__ = ["available", "usable", "lookup", "warm_up", "ready"]
-
-_state = {"checked": False, "ok": False}
-
-
-def ready() -> bool:
-    """True once the lookup kernels loaded (the first call loads them; if that fails, it warns once
-    and the torch lookup stays in charge)."""
-    if not _state["checked"]:
-        _state["checked"] = True
-        try:
-            warm_up()
-            _state["ok"] = True
-        except Exception as err:                      # pragma: no cover - a broken numba install
-            import warnings
-            warnings.warn(f"torch_gvimp: the numba SDF kernels could not be loaded ({err!r}); using the torch "
-                          "lookup", RuntimeWarning, stacklevel=3)
-    return _state["ok"]
 
 
 def _k():
@@ -59,3 +42,8 @@ def lookup(flat: torch.Tensor, shape, origin, cell_size: float, points: torch.Te
     else:
         _k()._lookup2(f, shape[0], shape[1], org[0], org[1], inv_h, p, o)
     return out
+
+
+#: True once the lookup kernels loaded (the first call loads them; if that fails, it warns once
+#: and the torch lookup stays in charge)
+ready = loader(lambda: warm_up(), "SDF kernels", "the torch lookup")

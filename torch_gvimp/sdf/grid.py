@@ -8,11 +8,11 @@ from __future__ import annotations
 import itertools
 import math
 import os
-import tempfile
 
 import numpy as np
 import torch
 
+from ..files import atomic_write
 from . import builders, fastcpu
 
 __all__ = ["SDFGrid"]
@@ -268,22 +268,8 @@ class SDFGrid:
         The file is written next to ``path`` under a temporary name and moved into place with
         ``os.replace``, so a reader never sees a half-written file.
         """
-        path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".sdf-", suffix=".npz.tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(
-                    fh,
-                    values=self._values.detach().cpu().numpy(),
-                    origin=self._origin.cpu().numpy(),
-                    cell_size=np.float64(self._cell_size),
-                )
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        atomic_write(path, lambda fh: np.savez(fh, values=self._values.detach().cpu().numpy(),
+                                               origin=self._origin.cpu().numpy(), cell_size=np.float64(self._cell_size)))
 
     @classmethod
     def load(cls, path) -> "SDFGrid":
