@@ -261,7 +261,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         if limits is not None:
             lo, hi = (torch.as_tensor(t).to(q) for t in limits)
             viol = torch.maximum(lo - q, q - hi).clamp_min(0).flatten(1).amax(-1)
-        self_factor = getattr(problem, "self_collision_factor", None)
+        self_factor = problem.self_collision_factor
         selfc = None if self_factor is None else self_factor.clearance(q).flatten(1).amin(-1)
     margin = margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
     passed = (clear >= margin) & (viol <= limit_tol)

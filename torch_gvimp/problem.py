@@ -121,6 +121,9 @@ class Problem:
         if velocity_limit is not None:
             extra.append(VelocityLimitFactor(n, velocity_limit, sigma=velocity_sigma))
         self.joint_limit_factor = extra[0] if limits is not None else None
+        #: the robot's self-collision factor (one with ``clearance(q) → (..., pairs)``), read by
+        #: the planner's own check (:func:`torch_gvimp.defaults.own_check`); None: none
+        self.self_collision_factor = None
         extra += list(extra_factors)
         for f in extra:
             if not isinstance(f, StateFactor):

@@ -1,7 +1,15 @@
 """The reference scenes of SPEC §5 as loadable scenes (built at load time, cached in memory).
 
 A :class:`Scene` bundles the SDF, the obstacle boxes it was built from, the robot it is meant for,
-the reference start/goal pairs and the suggested Problem and GVIPlanner settings.
+the reference start/goal pairs and its reference Problem and GVIPlanner settings.
+
+What a scene's settings are, in one place: they are the settings of its reference experiment
+(SPEC §5, the paper's), specific to its geometry and its scale (σ_obs, ε, N, the schedule; the paper's
+maps plan without GP interpolation and one_obstacle without a limit margin). ``make_problem`` and
+``make_planner`` build exactly them. The CLI, problem files and
+:func:`~torch_gvimp.defaults.plan_with_defaults` stack them on the robot kind's row of
+:data:`torch_gvimp.defaults.KINDS` (:func:`torch_gvimp.defaults.layers`), where they win, except
+for 3-D arms, whose tuned row wins over the scene.
 """
 from __future__ import annotations
 
@@ -77,7 +85,7 @@ _SPECS = {
         boxes=[((12, 10), (5, 7)), ((-2.5, 10), (9, 7)), ((0, -5), (10, 5))], grid=_MAP2D,
         robot="point2d", robot_kwargs=dict(radius=1.5),
         pairs=[((-12.0, 0.0), (17.0, 14.0)), ((-15.0, -8.0), (17.0, 0.0))],
-        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.004, epsilon=0.7),
+        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.004, epsilon=0.7, interpolation=0),
         planner=dict(_PAPER_2D_PLANNER, init_precision=10.0),
         description="paper §V-A map: 3 boxes, point robot r = 1.5 (convergence and re-planning study)"),
     "multi_obstacle_entropy2": dict(
@@ -85,27 +93,27 @@ _SPECS = {
         grid=_MAP2D, robot="point2d", robot_kwargs=dict(radius=1.5),
         pairs=[((7.0, -5.0), (-10.0, 16.0)), ((-7.0, -5.0), (8.0, 18.0)), ((-7.0, -5.0), (13.0, 10.0)),
                ((13.0, 14.0), (-13.0, 8.0))],
-        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.0035, epsilon=0.7),
+        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.0035, epsilon=0.7, interpolation=0),
         planner=dict(_PAPER_2D_PLANNER),
         description="paper §V-B cluttered map: 5 boxes, 4 long-distance start/goal pairs, point robot r = 1.5"),
     "narrow_gap": dict(
         boxes=[((-4, 5), (6, 15)), ((4, 5), (6, 15))], grid=_MAP2D, robot="point2d", robot_kwargs=dict(radius=1.5),
         pairs=[((-3.0, -7.0), (3.0, 18.0))],
-        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.0055, epsilon=0.6),
+        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.0055, epsilon=0.6, interpolation=0),
         planner=dict(_PAPER_2D_PLANNER),
         description="paper's go-through / go-around study: two tall boxes with a 2 m gap (GVI r = 1.5, GPMP2 r = 0.5)"),
     "multi_obstacle": dict(
         boxes=[((12, 10), (5, 7)), ((-7, 10), (10, 7)), ((0, -5), (10, 5))], grid=_MAP2D,
         robot="point2d", robot_kwargs=dict(radius=1.5),
         pairs=[((-15.0, -8.0), (17.0, 17.0))],
-        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.0035, epsilon=0.7),
+        problem=dict(n_states=15, total_time=2.5, qc=0.8, sigma_obs=0.0035, epsilon=0.7, interpolation=0),
         planner=dict(_PAPER_2D_PLANNER),
         description="GPMP2's 2-D data set map: 3 boxes, point robot r = 1.5"),
     "one_obstacle": dict(
         boxes=[((0.59, 0.89), (0.8, 0.6))], grid=dict(origin=(-1.0, -1.0), shape=(300, 300), cell_size=0.01),
         robot="planar_2link", robot_kwargs={},
         pairs=[((0.0, 0.0), (1.5707963267948966, 0.0))],
-        problem=dict(n_states=50, total_time=8.0, qc=1.0, sigma_obs=0.01, epsilon=0.035),
+        problem=dict(n_states=50, total_time=8.0, qc=1.0, sigma_obs=0.01, epsilon=0.035, limit_margin=0.0),
         planner=dict(temperature=1.0, high_temperature=10.0, low_temp_iterations=10, iterations=20, step_size=0.45,
                      backtracks=10, quadrature="gh6", init_precision=20.0),
         description="2-link planar arm, one box (GPMP2's 2-D arm map)"),
