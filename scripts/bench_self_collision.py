@@ -35,7 +35,7 @@ def main(argv=None):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             problems[on] = tg.Problem(robot, scene.sdf, start, goal, self_collision=on, dtype=dtype, **kw)
-    pairs = problems[True].self_collision.num_pairs
+    pairs = problems[True].self_collision_factor.num_pairs
     # time spent inside each state factor's ψ (the quadrature nodes of every evaluation)
     spent = {}
 
@@ -67,10 +67,12 @@ def main(argv=None):
                 times[on].append(wall)
                 cpus[on].append(cpu)
                 psi_share[on].append(dict(spent))
-            b = r.settings["best_index"]
-            print(f"rep {rep} self_collision={on!s:5}: {wall:.3f} s (CPU {cpu:.3f} s), stages {len(r.settings['stages'])}, passed "
-                  f"{r.settings['passed']}, clearance {r.settings['own_check']['clearance'][b]:+.4f}, self clearance "
-                  f"{r.settings['own_check']['self_clearance'][b]:+.4f}, psi s {', '.join(f'{k} {v:.3f}' for k, v in spent.items())}",
+            rep_ = r.report
+            chk = rep_.checks[rep_.best_index]
+            selfc = float("inf") if chk.self_clearance is None else chk.self_clearance
+            print(f"rep {rep} self_collision={on!s:5}: {wall:.3f} s (CPU {cpu:.3f} s), stages {len(rep_.stages)}, passed "
+                  f"{rep_.passed}, clearance {chk.clearance:+.4f}, self clearance "
+                  f"{selfc:+.4f}, psi s {', '.join(f'{k} {v:.3f}' for k, v in spent.items())}",
                   flush=True)
     off, on = statistics.median(times[False]), statistics.median(times[True])
     ratios = [b / a for a, b in zip(times[False], times[True])]

@@ -245,14 +245,14 @@ def test_problem_switches_it_on_for_3d_arms_only(wam):
     sdf3 = _free_sdf()
     q0 = torch.zeros(7, dtype=F64)
     p = tg.Problem(wam, sdf3, q0, q0 + 0.1)
-    assert p.self_collision is not None and p.self_collision.num_pairs == sp.pairs_for(wam).shape[0]
-    assert p.self_collision.sigma_self == p.sigma_obs
+    assert p.self_collision_factor is not None and p.self_collision_factor.num_pairs == sp.pairs_for(wam).shape[0]
+    assert p.self_collision_factor.sigma_self == p.sigma_obs
     assert "self_collision" in [f.name for f in p.state_factors]
-    assert tg.Problem(wam, sdf3, q0, q0 + 0.1, self_collision=False).self_collision is None
+    assert tg.Problem(wam, sdf3, q0, q0 + 0.1, self_collision=False).self_collision_factor is None
     planar = tg.robots.load("planar_2link")
-    assert tg.Problem(planar, _free_sdf(2), [0.0, 0.0], [0.5, 0.5]).self_collision is None
+    assert tg.Problem(planar, _free_sdf(2), [0.0, 0.0], [0.5, 0.5]).self_collision_factor is None
     point = tg.PointRobot(dim=2, radius=0.5)
-    assert tg.Problem(point, _free_sdf(2), [0.0, 0.0], [1.0, 1.0]).self_collision is None
+    assert tg.Problem(point, _free_sdf(2), [0.0, 0.0], [1.0, 1.0]).self_collision_factor is None
     with pytest.raises(ValueError, match="self_collision=False"):
         tg.Problem(point, _free_sdf(2), [0.0, 0.0], [1.0, 1.0], self_collision=True)
     with pytest.raises(ValueError, match="sigma_self"):
@@ -266,7 +266,7 @@ def test_a_folded_arm_is_flagged(wam):
     sdf = _free_sdf()
     folded = torch.tensor(FOLDED, dtype=F64)
     p = tg.Problem(wam, sdf, torch.zeros(7, dtype=F64), torch.zeros(7, dtype=F64) + 0.2)
-    assert float(p.self_collision.clearance(folded)) < -0.1
+    assert float(p.self_collision_factor.clearance(folded)) < -0.1
     x = p.straight_line()
     x[:, 5, :7] = folded                                  # one interior support state folded
     assert float(p.self_clearance(x)) < -0.1
@@ -286,7 +286,7 @@ def test_plan_from_folded_start_ends_clear_of_itself(wam):
     kw = dict(n_states=12, total_time=3.0, sigma_obs=2e-4, epsilon=0.05, warn_collisions=False)
     on = tg.Problem(wam, _free_sdf(), start, goal, **kw)
     off = tg.Problem(wam, _free_sdf(), start, goal, self_collision=False, **kw)
-    assert float(on.self_collision.clearance(start)) > 0.01 and float(on.self_collision.clearance(goal)) > 0.05
+    assert float(on.self_collision_factor.clearance(start)) > 0.01 and float(on.self_collision_factor.clearance(goal)) > 0.05
     assert float(on.self_clearance(on.straight_line())) < -0.05
     planner = tg.GVIPlanner(temperature=1.0, high_temperature=10.0, low_temp_iterations=10, iterations=20,
                             step_size=0.5, init_precision=20.0)
