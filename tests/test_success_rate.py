@@ -111,7 +111,8 @@ def test_own_check_and_seed_means_stay_inside_the_limits(wam_desk):
     assert torch.equal(seeds[0], p.straight_line()[0])
     assert ((q >= lo - 1e-9) & (q <= hi + 1e-9)).all()
     check = tgd.own_check(p, p.straight_line(), points=10)
-    assert not check.passed.item() and check.clearance.item() < 0 and check.self_clearance is None
+    assert not check.passed.item() and check.clearance.item() < 0
+    assert check.self_clearance is not None and check.self_clearance.item() > 0     # WAM: self-collision on, line clear of itself
 
 
 def test_defaults_are_known_for_every_robot_kind():
