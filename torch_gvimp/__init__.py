@@ -17,6 +17,9 @@ __version__ = "0.1.0"
 
 
 def __getattr__(name):
+    if name == "view":                       # viser is imported on first use
+        from .viewer import view
+        return view
     if name == "URDFRobot":                  # imported on first use (see torch_gvimp.robots)
         from .robots.urdf import URDFRobot
         return URDFRobot
@@ -24,5 +27,5 @@ def __getattr__(name):
 
 __all__ = [
     "BlockTridiag", "GaussHermite", "GPMP2", "GVIPlanner", "PlanResult", "PointRobot", "Problem", "QuadratureRule",
-    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "explore", "factors", "gvi", "load_result", "objective", "save_result", "robots", "scenes", "__version__",
+    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "explore", "factors", "gvi", "load_result", "objective", "save_result", "robots", "scenes", "view", "__version__",
 ]

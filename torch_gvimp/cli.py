@@ -9,6 +9,8 @@ Subcommands::
     torch-gvimp robots
     torch-gvimp scenes
     torch-gvimp spheres ARM.urdf --out spheres.yaml
+    torch-gvimp view RESULT.npz [--port P] [--host H] [--snapshot out.png]      (torch_gvimp/viewer/cli.py)
+    torch-gvimp export RESULT.npz --out traj.csv|.json|.yaml [--rate 100] [--samples K] [--seed S]
 
 Bad input ends with exit status 2 and one line ``torch-gvimp: error: <what is wrong>; <fix>`` on
 stderr (``--debug`` shows the traceback instead). The problem-file format is in
@@ -122,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--mesh-dir", help="folder for package:// and relative mesh paths")
     _add_debug(f)
     f.set_defaults(func=cmd_spheres)
+
+    from .viewer.cli import add_commands as _viewer_commands      # view, export
+    _viewer_commands(sub, _add_debug)
 
     # `dataset` has its own parser (torch_gvimp.distributed); listed here for --help
     sub.add_parser("dataset", add_help=False,

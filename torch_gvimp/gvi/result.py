@@ -80,6 +80,12 @@ class PlanResult:
         """Index of the element with the lowest total objective (the paper's risk measure)."""
         return int(torch.argmin(self.costs["total"]).item())
 
+    def trajectory(self, rate: float = 100.0, seed: int | None = None, samples: int = 0):
+        """Plan ``seed`` (default: the one handed out) at ``rate`` Hz by GP interpolation: see
+        :func:`torch_gvimp.trajectory.trajectory`."""
+        from ..trajectory import trajectory
+        return trajectory(self, rate=rate, seed=seed, samples=samples)
+
     def __repr__(self):
         B, N, D = self.mean.shape
         cf = self.collision_free.tolist()
