@@ -49,6 +49,17 @@ def _expected_box(viewer, t, camera, pad=12):
     return lo, hi
 
 
+def _debug(path, img, mask, lo, hi):
+    """The screenshot with the arm mask in black and the expected box in green, for a reader."""
+    from PIL import Image
+    out = img.copy()
+    out[mask] = 0
+    u0, v0 = np.clip(lo, 0, [W - 1, H - 1]).astype(int)
+    u1, v1 = np.clip(hi, 0, [W - 1, H - 1]).astype(int)
+    out[v0:v1, [u0, u1]] = out[[v0, v1], u0:u1] = (0, 200, 0)
+    Image.fromarray(out.astype(np.uint8)).save(path)
+
+
 def _inside(mask, lo, hi):
     v, u = np.nonzero(mask)
     return ((u >= lo[0]) & (u <= hi[0]) & (v >= lo[1]) & (v <= hi[1])).sum(), len(u)
@@ -105,7 +116,7 @@ def test_port_in_use_is_an_error(capsys):
 
 
 @pytest.mark.slow
-def test_browser_shows_the_arm_and_the_scrubber_moves_it():
+def test_browser_shows_the_arm_and_the_scrubber_moves_it(tmp_path):
     exe = find_chromium()
     if exe is None:
         print("SKIP reason: no Chromium (apt-get install chromium) for the headless browser test")
@@ -117,13 +128,15 @@ def test_browser_shows_the_arm_and_the_scrubber_moves_it():
     try:
         viewer.gui_ellipsoids.value = False           # their tint would blend into the arm's colour
         with Chromium(W, H, executable=exe) as browser:
-            first = _image(viewer.screenshot_with(browser))
+            first = _image(viewer.screenshot_with(browser, str(tmp_path / "time0.png")))
+            print(f"screenshots in {tmp_path}")
             (client,) = viewer.server.get_clients().values()
             camera = client.camera
             mask0 = _robot_mask(first)
             lo0, hi0 = _expected_box(viewer, 0.0, camera)
             inside, total = _inside(mask0, lo0, hi0)
             assert inside > 400, f"only {inside} arm-coloured pixels where the arm should be ({lo0}, {hi0})"
+            _debug(tmp_path / "time0_mask.png", first, mask0, lo0, hi0)
             assert inside > 0.8 * total, f"{total - inside} arm-coloured pixels outside the arm's box"
             # scrub in the page: focus the time slider and press End (the keyboard way to drag it)
             assert browser.evaluate("(() => { const s = document.querySelectorAll('[role=slider]')[0];"
@@ -137,7 +150,7 @@ def test_browser_shows_the_arm_and_the_scrubber_moves_it():
                 time.sleep(0.1)
             T = result.problem.total_time
             assert viewer.time == pytest.approx(T), "the page's slider did not reach the server"
-            last = _image(browser.screenshot())
+            last = _image(browser.screenshot(str(tmp_path / "timeT.png")))
             mask1 = _robot_mask(last)
             lo1, hi1 = _expected_box(viewer, T, camera)
             inside1, total1 = _inside(mask1, lo1, hi1)
@@ -149,5 +162,50 @@ def test_browser_shows_the_arm_and_the_scrubber_moves_it():
             e0, e1 = (lo0 + hi0) / 2, (lo1 + hi1) / 2
             assert np.linalg.norm(c1 - c0) > 20
             assert np.dot(c1 - c0, e1 - e0) > 0.5 * np.linalg.norm(c1 - c0) * np.linalg.norm(e1 - e0)
+    finally:
+        viewer.stop()
+
+
+def test_tg_view_serves_the_page_on_localhost(capsys):
+    import urllib.request
+    import torch_gvimp as tg
+    result = load_result(DATA)
+    viewer = tg.view(result, port=0, samples=2, block=False)
+    try:
+        assert viewer.url.startswith("http://127.0.0.1:") and viewer.server.get_host() == "127.0.0.1"
+        assert viewer.url in capsys.readouterr().out
+        page = urllib.request.urlopen(viewer.url, timeout=30).read().decode()
+        assert "<html" in page.lower()
+        # every plan of the 4-seed result is selectable, the plan handed out first
+        assert len(viewer.gui_plan.options) == 4 and viewer.gui_plan.options[0].startswith("#1: plan 2 ")
+        viewer.set_plan(3)
+        assert viewer.plan == 3 and viewer.traj.seed == 3
+        # K from the page: K ghost arms and K end-effector traces
+        viewer.set_samples(3)
+        assert len(viewer._ghosts) == 3 and len(viewer._traces) == 3
+        # the scrubber poses the mean arm at the interpolated plan
+        viewer.set_time(1.0)
+        k = viewer._index(1.0)
+        np.testing.assert_allclose(viewer.arm.spheres[0].position, viewer.centres[k][0], atol=1e-6)
+        tr = result.trajectory(rate=50, seed=3)
+        np.testing.assert_allclose(viewer.traj.positions[k], tr.positions[k], atol=0)
+    finally:
+        viewer.stop()
+
+
+def test_a_2d_result_is_seen_from_above(tmp_path):
+    import torch_gvimp as tg
+    from torch_gvimp.io import save_result
+    from torch_gvimp.viewer import PlanViewer
+    sdf = tg.SDFGrid.from_boxes([[0.0, 0.5]], [[2.0, 2.0]], origin=(-5, -5), shape=(101, 101), cell_size=0.1)
+    p = tg.Problem(tg.PointRobot(dim=2, radius=0.5), sdf, start=[-4, 0.2], goal=[4, 0.0], n_states=8)
+    save_result(tg.GVIPlanner(iterations=3).solve(p), tmp_path / "p.npz")
+    viewer = PlanViewer(load_result(tmp_path / "p.npz"), port=0)
+    try:
+        cam, at = np.asarray(viewer.server.initial_camera.position), np.asarray(viewer.server.initial_camera.look_at)
+        d = (at - cam) / np.linalg.norm(at - cam)
+        assert d[2] < -0.999                                        # looking straight down
+        assert viewer.arm.spheres[0].visible                         # a point robot is its sphere
+        assert len(viewer._ellipsoids) == 8
     finally:
         viewer.stop()

@@ -26,6 +26,7 @@ ROBOT_RGB = (235, 110, 20)          # the mean arm (the browser test looks for t
 GHOST_RGB = (40, 110, 230)
 SPHERE_RGB = (230, 60, 60)
 OBSTACLE_RGB = (150, 150, 160)
+OBSTACLE_RGB_2D = (70, 70, 85)      # seen from above the lit top face must still read as an obstacle
 ELLIPSOID_RGB = (120, 60, 200)
 TRACE_RGB = (40, 110, 230)
 MEAN_TRACE_RGB = (150, 30, 120)
@@ -189,7 +190,7 @@ class PlanViewer:
         with Chromium(width, height) as browser:
             return self.screenshot_with(browser, path, timeout=timeout)
 
-    def screenshot_with(self, browser, path: str | None = None, timeout: float = 120.0, settle: float = 2.0) -> bytes:
+    def screenshot_with(self, browser, path: str | None = None, timeout: float = 120.0, settle: float = 6.0) -> bytes:
         """Screenshot this page in an open :class:`~torch_gvimp.viewer.browser.Chromium` (the page is
         loaded afresh, so it shows the viewer's current state)."""
         before = set(self.server.get_clients())
@@ -199,7 +200,7 @@ class PlanViewer:
             if _time.monotonic() > end:
                 raise OSError(f"headless Chromium did not connect to {self.url} within {timeout:.0f} s")
             _time.sleep(0.1)
-        _time.sleep(settle)                      # the scene arrives after the connection
+        _time.sleep(settle)                      # the scene arrives after the connection and fades in
         return browser.screenshot(path)
 
     def serve_forever(self) -> None:
@@ -220,8 +221,17 @@ class PlanViewer:
             meshes = [] if level is None else [level]
         for i, m in enumerate(meshes):
             sc.add_mesh_simple(f"/scene/obstacle{i}", np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32),
-                               color=OBSTACLE_RGB, opacity=0.9 if self.dim == 3 else None, flat_shading=True)
+                               color=OBSTACLE_RGB if self.dim == 3 else OBSTACLE_RGB_2D,
+                               opacity=0.9 if self.dim == 3 else None, flat_shading=True)
         if not meshes and self.dim == 2:
+            # an SDF-only 2-D scene: its inside (sdf < 0) filled, under its zero contour
+            inside = (sdf.values.detach().cpu().double().numpy() < 0).T[::-1]       # rows: y from the top
+            rgba = np.zeros(inside.shape + (4,), np.uint8)
+            rgba[inside] = OBSTACLE_RGB_2D + (255,)
+            lo2 = sdf.origin.detach().cpu().double().numpy()
+            ext = float(sdf.cell_size) * (np.asarray(sdf.values.shape) - 1)
+            sc.add_image("/scene/inside", rgba, float(ext[0]), float(ext[1]), format="png",
+                         position=(lo2[0] + ext[0] / 2, lo2[1] + ext[1] / 2, -1e-3 * float(ext.max())))
             for i, c in enumerate(geo.sdf_contours(sdf)):
                 pts = np.concatenate([c, np.zeros((len(c), 1))], 1)
                 seg = np.stack([pts[:-1], pts[1:]], 1)
@@ -233,7 +243,9 @@ class PlanViewer:
             lo, hi = np.append(lo, 0.0), np.append(hi, 0.0)
             centre = (lo + hi) / 2
             span = float(np.max(hi - lo))
-            sc.add_grid("/scene/grid", width=float(hi[0] - lo[0]), height=float(hi[1] - lo[1]), position=centre,
+            # below the obstacle slabs (their top face is z = 0), so the two never fight for a pixel
+            below = centre - np.array([0.0, 0.0, 1.05 * geo._flat_height(sdf)])
+            sc.add_grid("/scene/grid", width=float(hi[0] - lo[0]), height=float(hi[1] - lo[1]), position=below,
                         cell_size=float(10 ** math.floor(math.log10(span / 10))), plane="xy")
             self.server.scene.set_up_direction("+y")
             self.server.initial_camera.position = (centre[0], centre[1] - 1e-3 * span, 1.3 * span)
@@ -334,7 +346,7 @@ class PlanViewer:
         # the first iterations fall by orders of magnitude: a log axis when every part is positive
         positive = all(np.all(np.isfinite(d) & (d > 0)) for d in data[1:])
         y_scale = up.Scale(distr=3, log=10) if positive else up.Scale(distr=4)
-        palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
+        palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#222222", "#8c564b", "#e377c2"]
         series = (up.Series(label="iteration"),) + tuple(
             up.Series(label=k, stroke=palette[i % len(palette)], width=2) for i, k in enumerate(keys))
         if self._plot is not None:
@@ -360,6 +372,12 @@ class PlanViewer:
             ee = self.model.ee(mean_q.numpy())
             covs = geo.end_effector_covariances(self.problem.robot, mean_q, cov).numpy()
             for i in range(self.problem.n_states):
+                if self.dim == 2:              # seen from above an outline reads better than a filled disc
+                    ring = geo.ellipse(ee[i], covs[i])
+                    self._ellipsoids.append(sc.add_line_segments(
+                        f"/plan/ellipsoid{i}", np.stack([ring[:-1], ring[1:]], 1).astype(np.float32), ELLIPSOID_RGB,
+                        thickness=1.5, thickness_units="screen", visible=self.gui_ellipsoids.value))
+                    continue
                 v, f = geo.ellipsoid(ee[i], covs[i], self.dim)
                 self._ellipsoids.append(sc.add_mesh_simple(
                     f"/plan/ellipsoid{i}", v.astype(np.float32), f.astype(np.uint32), color=ELLIPSOID_RGB,

@@ -20,13 +20,13 @@ import torch
 import trimesh
 
 __all__ = ["obstacle_meshes", "sdf_contours", "robot_visuals", "end_effector_link", "end_effector_positions",
-           "end_effector_covariances", "ellipsoid", "CONFIDENCE"]
+           "end_effector_covariances", "ellipse", "ellipsoid", "CONFIDENCE"]
 
 CONFIDENCE = 0.997
 
 
 def _flat_height(sdf) -> float:
-    """Thickness given to 2-D obstacles (extruded to slabs so they have a top face to see)."""
+    """Thickness given to 2-D obstacles (extruded to slabs z ∈ [−h, 0], so they have a top face to see)."""
     span = float(sdf.cell_size) * (max(sdf.values.shape) - 1)
     return 0.02 * span
 
@@ -163,6 +163,18 @@ def end_effector_covariances(robot, mean_q: torch.Tensor, cov_qq: torch.Tensor) 
     J = torch.autograd.functional.jacobian(lambda q: end_effector_positions(robot, q).sum(0), mean_q)  # (3, N, n)
     J = J.permute(1, 0, 2)                                                                        # (N, 3, n)
     return J @ cov_qq.detach().double() @ J.mT
+
+
+def ellipse(center, cov, confidence: float = CONFIDENCE, points: int = 65) -> np.ndarray:
+    """(points, 3) closed outline of the planar {p : (p − c)ᵀ Σ⁻¹ (p − c) ≤ χ²_2(confidence)} (x-y
+    block of a (3, 3) or (2, 2) Σ), in the plane z = c_z."""
+    from scipy.stats import chi2
+    center = np.asarray(center, dtype=float)
+    w, V = np.linalg.eigh(0.5 * (cov[:2, :2] + cov[:2, :2].T))
+    k = float(np.sqrt(chi2.ppf(confidence, 2)))
+    a = np.linspace(0.0, 2 * np.pi, points)
+    xy = (np.stack([np.cos(a), np.sin(a)], 1) * (k * np.sqrt(np.clip(w, 0.0, None)))) @ V.T + center[:2]
+    return np.concatenate([xy, np.full((points, 1), center[2] if len(center) > 2 else 0.0)], 1)
 
 
 def ellipsoid(center, cov, dim: int, confidence: float = CONFIDENCE, subdivisions: int = 2):
