@@ -189,6 +189,16 @@ def test_tg_view_serves_the_page_on_localhost(capsys):
         np.testing.assert_allclose(viewer.arm.spheres[0].position, viewer.centres[k][0], atol=1e-6)
         tr = result.trajectory(rate=50, seed=3)
         np.testing.assert_allclose(viewer.traj.positions[k], tr.positions[k], atol=0)
+        # play advances the time (and poses the arm there); pause holds it
+        import time
+        viewer.gui_play.value = True
+        time.sleep(0.6)
+        viewer.gui_play.value = False
+        t = viewer.time
+        assert 1.1 < t < 3.0
+        time.sleep(0.3)
+        assert viewer.time == t
+        np.testing.assert_allclose(viewer.arm.spheres[0].position, viewer.centres[viewer._index(t)][0], atol=1e-6)
     finally:
         viewer.stop()
 

@@ -437,8 +437,7 @@ class PlanViewer:
                 t = self.gui_time.value + (now - last) * float(self.gui_speed.value)
                 if t > self.problem.total_time:
                     t = 0.0
-                self.gui_time.value = t
-                self._show_time(t)
+                self.gui_time.value = t               # its callback poses the arms
             last = now
 
 
