@@ -105,7 +105,8 @@ class _ArmDrawing:
         for k, f in enumerate(self.frames):
             f.position, f.wxyz = link_pos[k], link_wxyz[k]
         for j, h in enumerate(self.spheres):
-            h.position = centres[j]
+            if h.visible:                 # hidden spheres follow when shown (see show_spheres' caller)
+                h.position = centres[j]
 
     def remove(self) -> None:
         for h in self.frames + self.spheres:
@@ -271,13 +272,24 @@ class PlanViewer:
 
     # ------------------------------------------------------------------ GUI
     def _plan_order(self):
+        """Plans in the order of the stored ranking of distinct solutions (the plan handed out
+        first), each group's other members after it; without a ranking, by total objective."""
         total = torch.nan_to_num(self.result.costs["total"].detach().cpu(), nan=math.inf)
-        order = [self.best] + [int(b) for b in torch.argsort(total) if int(b) != self.best]
+        by_cost = [int(b) for b in torch.argsort(total)]
+        group = {}
+        for sol in (getattr(self.result, "solutions", None) or []):
+            s = sol if isinstance(sol, dict) else sol.to_dict()
+            for b in [s["index"]] + list(s.get("members", [])):
+                group.setdefault(int(b), int(s["rank"]))
+        order = [self.best] + [b for b in sorted(by_cost, key=lambda b: (group.get(b, math.inf), by_cost.index(b)))
+                               if b != self.best]
         free = self.result.collision_free.detach().cpu().tolist()
         labels = {}
         for rank, b in enumerate(order, 1):
             tag = ", handed out" if b == self.best else ""
-            labels[b] = f"#{rank}: plan {b} (total {float(total[b]):.4g}, {'collision free' if free[b] else 'collides'}{tag})"
+            sol = f", solution {group[b]}" if b in group else ""
+            labels[b] = (f"#{rank}: plan {b} (total {float(total[b]):.4g}, "
+                         f"{'collision free' if free[b] else 'collides'}{sol}{tag})")
         return order, labels
 
     def _build_gui(self):
@@ -320,6 +332,7 @@ class PlanViewer:
         def _(_):
             for arm in [self.arm] + self._ghosts:
                 arm.show_spheres(self.gui_spheres.value)
+            self._show_time(self.gui_time.value)
 
         @self.gui_ghosts.on_update
         def _(_):

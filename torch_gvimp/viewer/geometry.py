@@ -132,12 +132,10 @@ def robot_visuals(robot) -> list:
 
 
 def end_effector_link(robot) -> str | None:
-    """The chain's tip: the link farthest from the base along the kinematic tree (None for point robots)."""
+    """The chain's last frame (pytorch-kinematics lists parents before children, so for a serial
+    chain it is the tip); None for point robots."""
     names = getattr(robot, "link_names", None)
-    if not names:
-        return None
-    # pytorch-kinematics lists frames parent before child: the last one of a serial chain is the tip
-    return names[-1]
+    return names[-1] if names else None
 
 
 def end_effector_positions(robot, q: torch.Tensor) -> torch.Tensor:
