@@ -18,6 +18,9 @@ from .workflow import load_result
 
 
 def __getattr__(name):
+    if name == "view":                       # viser is imported on first use
+        from .viewer import view
+        return view
     if name == "URDFRobot":                  # imported on first use (see torch_gvimp.robots)
         from .robots.urdf import URDFRobot
         return URDFRobot
@@ -25,5 +28,5 @@ def __getattr__(name):
 
 __all__ = [
     "BlockTridiag", "GaussHermite", "GPMP2", "GVIPlanner", "PlanResult", "PointRobot", "Problem", "QuadratureRule",
-    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "explore", "factors", "gvi", "seeds", "load_result", "objective", "save_result", "robots", "scenes", "__version__",
+    "SDFGrid", "SparseGrid", "SphericalCubature", "URDFRobot", "explore", "factors", "gvi", "seeds", "load_result", "objective", "save_result", "robots", "scenes", "view", "__version__",
 ]

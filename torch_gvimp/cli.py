@@ -9,6 +9,8 @@ Subcommands::
     torch-gvimp robots
     torch-gvimp scenes
     torch-gvimp spheres ARM.urdf --out spheres.yaml
+    torch-gvimp view RESULT.npz [--port P] [--host H] [--snapshot out.png]      (torch_gvimp/viewer/cli.py)
+    torch-gvimp export RESULT.npz --out traj.csv|.json|.yaml [--rate 100] [--samples K] [--seed S]
 
 Bad input ends with exit status 2 and one line ``torch-gvimp: error: <what is wrong>; <fix>`` on
 stderr (``--debug`` shows the traceback instead). The problem-file format is in
@@ -23,6 +25,8 @@ import sys
 import textwrap
 import time
 import warnings
+
+from .viewer.cli import add_commands as _viewer_commands
 
 __all__ = ["main", "build_parser", "register_command", "COMMANDS"]
 
@@ -78,6 +82,8 @@ def register_command(add):
         COMMANDS.append(add)
     return add
 
+
+register_command(_viewer_commands)       # view, export (torch_gvimp.viewer; viser loads on first use)
 
 _NUMBER_LIST = re.compile(r"^\[?\s*-[\d.][^\s]*,")
 

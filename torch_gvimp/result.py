@@ -193,6 +193,12 @@ class PlanResult:
         """The plan handed out: ``report.best_index`` of a multi-stage plan, else :meth:`best`."""
         return self.report.best_index if self.report is not None else self.best()
 
+    def trajectory(self, rate: float = 100.0, seed: int | None = None, samples: int = 0):
+        """Plan ``seed`` (default: the one handed out) at ``rate`` Hz by GP interpolation: see
+        :func:`torch_gvimp.trajectory.trajectory`."""
+        from .trajectory import trajectory
+        return trajectory(self, rate=rate, seed=seed, samples=samples)
+
     def __repr__(self):
         B, N, D = self.mean.shape
         cf = self.collision_free.tolist()
