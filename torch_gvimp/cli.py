@@ -39,6 +39,9 @@ SETTING_FLAGS = [
     ("--spheres", "robot.spheres", "sphere file (YAML link: [[x, y, z, r], ...]) for a URDF robot"),
     ("--radius", "robot.radius", "sphere radius of a point robot"),
     ("--workspace-dim", "robot.workspace_dim", "2 for a planar URDF arm (z dropped), else 3"),
+    ("--base-link", "robot.base_link", "URDF robot: root link of the planning chain (default: the URDF's root)"),
+    ("--end-link", "robot.end_link", "URDF robot: last link of the planning chain; joints past it (fingers, tools) "
+                                     "are locked but keep colliding"),
     ("--scene", "scene", "shipped scene name (see `torch-gvimp scenes`), scene.yaml, sdf.npz or a mesh (.stl, ...)"),
     ("--pair", "pair", "reference start/goal pair of a shipped scene (default 0)"),
     ("--n-states", "problem.n_states", "support states N (>= 3)"),
@@ -125,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{name}", nargs="+", metavar="Q",
                        help=f"{name} configuration: numbers separated by spaces or commas, e.g. --{name} -7 -5, "
                             f"--{name} -7,-5, --{name}=-7,-5 or --{name} \"[-7, -5]\"")
+    p.add_argument("--lock", action="append", metavar="JOINT=VALUE",
+                   help="lock a URDF joint that is not planned at VALUE (rad or m), e.g. --lock panda_finger_joint1=0.04; "
+                        "repeat for more joints (the file's robot.locked_joints)")
     p.add_argument("--out", metavar="RESULT.npz", help="write the result here (and a .json summary next to it)")
     p.add_argument("--json", metavar="SUMMARY.json", help="write the JSON summary here instead of next to --out")
     p.add_argument("--plot", metavar="PLAN.png", help="draw the plans and the cost history here")
@@ -202,7 +208,24 @@ def _overrides(args):
         v = getattr(args, name)
         if v is not None:
             over[name], labels[name] = _tokens(v), f"--{name}"
+    if args.lock:
+        over["robot.locked_joints"], labels["robot.locked_joints"] = _locks(args.lock), "--lock"
     return over, labels
+
+
+def _locks(items) -> dict:
+    """``["j1=0.04", "j2=0"]`` → ``{"j1": 0.04, "j2": 0.0}`` (URDFRobot checks names and limits)."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--lock: expected JOINT=VALUE with a number, e.g. --lock panda_finger_joint1=0.04, "
+                             f"got {item!r}") from None
+    return out
 
 
 class _Progress:

@@ -10,6 +10,7 @@ import warnings
 import torch
 
 from . import checks
+from .robots.base import LimitError, clamp_within_limits
 from .factors import (BoundaryFactor, GPPriorFactor, JointLimitFactor, ObstacleFactor, StateFactor, Taps,
                       VelocityLimitFactor)
 
@@ -163,8 +164,9 @@ class Problem:
     def check_boundary(robot, name: str, value, robot_name: str | None = None, *, dtype=torch.float64,
                        device=None) -> torch.Tensor:
         """A start or goal as (B, 2n) states (zero velocity added to (B, n) configurations),
-        checked: n or 2n finite values per row, and every joint inside the robot's limits (with
-        1e-9 slack). The constructor calls it; the problem-file layer calls it before the scene is
+        checked: n or 2n finite values per row, and every joint inside the robot's limits; a joint at
+        most :data:`~torch_gvimp.robots.base.LIMIT_TOLERANCE` (1e-4 rad or m) outside is clamped onto
+        its limit with a one-line warning (as MoveIt accepts a request's rounding errors). The constructor calls it; the problem-file layer calls it before the scene is
         built. Raises :class:`~torch_gvimp.checks.SettingError` (``name`` is "start" or "goal")."""
         n = robot.dof
         t = value.to(dtype=dtype, device=device) if _is_tensor_like(value) else \
@@ -182,15 +184,16 @@ class Problem:
             raise checks.SettingError(name, "contains NaN or inf", "give finite joint values")
         limits = getattr(robot, "joint_limits", None)
         if limits is not None:
-            lo, hi = (torch.as_tensor(x).to(dtype=dtype, device=device) for x in limits)
-            q = t[:, :n]
-            bad = ((q < lo - 1e-9) | (q > hi + 1e-9))
-            if bad.any():
-                b, j = (int(i) for i in bad.nonzero()[0])
-                names = getattr(robot, "joint_names", None)
-                jn = names[j] if names else str(j)
-                raise checks.SettingError(name, f"joint {jn!r} = {float(q[b, j]):g} is outside its limits "
-                                                f"[{float(lo[j]):.4g}, {float(hi[j]):.4g}]", "move it inside the joint limits")
+            names = getattr(robot, "joint_names", None) or [str(j) for j in range(n)]
+            try:
+                q, note = clamp_within_limits(t[:, :n], *limits, names, what=name)
+            except LimitError as err:
+                raise checks.SettingError(name, f"joint {err.joint!r} = {err.value:g} is outside its limits "
+                                                f"[{err.lower:.4g}, {err.upper:.4g}] by {err.excess:.3g} (more than the "
+                                                f"tolerance {err.tol:g})", "move it inside the joint limits") from None
+            if note is not None:       # a rounding error outside a limit (e.g. from a MoveIt request)
+                warnings.warn(note, stacklevel=3)
+                t = torch.cat([q, t[:, n:]], -1)
         if t.shape[-1] == n:
             t = torch.cat([t, torch.zeros_like(t)], -1)
         return t

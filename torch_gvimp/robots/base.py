@@ -23,6 +23,52 @@ rounding error outside a limit: -3.1415926 for a limit of -3.14159.  Within this
 """
 
 
+class LimitError(ValueError):
+    """A configuration further than the tolerance outside a joint limit.
+
+    Attributes: ``joint`` (name), ``value``, ``lower``, ``upper``, ``excess`` (how far outside), ``tol``.
+    """
+
+    def __init__(self, message: str, joint: str, value: float, lower: float, upper: float, excess: float, tol: float):
+        super().__init__(message)
+        self.joint, self.value, self.lower, self.upper, self.excess, self.tol = joint, value, lower, upper, excess, tol
+
+
+def clamp_within_limits(q: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, names: Sequence[str],
+                        tol: float = LIMIT_TOLERANCE, what: str = "configuration") -> tuple[torch.Tensor, str | None]:
+    """The one check of configurations against joint limits with a tolerance.
+
+    ``q_i <- min(max(q_i, lower_i), upper_i)`` where ``lower_i - tol <= q_i <= upper_i + tol``;
+    a coordinate further outside raises :class:`LimitError` naming the joint, value, limit and
+    tolerance. ``q``: (..., n) finite values; ``lower``, ``upper``: (n,) (``±inf`` for unlimited
+    joints); ``names``: n joint names. Returns ``(q_clamped (..., n) in q's dtype/device, note)``
+    with ``note`` one line naming the clamped joints, or None when nothing moved.
+    """
+    n = q.shape[-1]
+    flat = q.detach().to(device="cpu", dtype=torch.float64).reshape(-1, n)
+    lower = torch.as_tensor(lower, dtype=torch.float64).cpu()
+    upper = torch.as_tensor(upper, dtype=torch.float64).cpu()
+    below, above = lower - flat, flat - upper  # (M, n) distance outside each end
+    outside = torch.maximum(below, above)
+    worst = outside.max(0).values  # (n,)
+    for i in range(n):
+        if worst[i] > tol:
+            m = int(outside[:, i].argmax())
+            v = float(flat[m, i])
+            side, limit = ("lower", float(lower[i])) if below[m, i] > 0 else ("upper", float(upper[i]))
+            raise LimitError(
+                f"{what}: joint '{names[i]}' = {v!r} is {float(worst[i]):.3g} outside its "
+                f"{side} limit {limit!r} (more than the tolerance {tol:g}); give a value within "
+                f"[{float(lower[i])!r}, {float(upper[i])!r}]",
+                names[i], v, float(lower[i]), float(upper[i]), float(worst[i]), tol)
+    moved = [i for i in range(n) if worst[i] > 0]
+    if not moved:
+        return q, None
+    clamped = torch.minimum(torch.maximum(q, lower.to(q)), upper.to(q))
+    parts = ", ".join(f"'{names[i]}' by {float(worst[i]):.2g}" for i in moved)
+    return clamped, f"{what}: clamped onto the joint limits (within the tolerance {tol:g}): {parts}"
+
+
 class Robot:
     """Base class: a configuration space of dimension ``dof`` and ``num_spheres`` collision spheres.
 
@@ -138,26 +184,7 @@ class Robot:
             raise ValueError(f"{what}: joint '{self.joint_names[i]}' is {float(flat[bad][0])}, not a finite number")
         if self._joint_limits is None:
             return q, None
-        lower, upper = self._joint_limits
-        below, above = lower - flat, flat - upper  # (M, n) distance outside each end
-        outside = torch.maximum(below, above)
-        worst = outside.max(0).values  # (n,)
-        for i in range(self.dof):
-            if worst[i] > tol:
-                m = int(outside[:, i].argmax())
-                v = float(flat[m, i])
-                side, limit = ("lower", float(lower[i])) if below[m, i] > 0 else ("upper", float(upper[i]))
-                raise ValueError(
-                    f"{what}: joint '{self.joint_names[i]}' = {v!r} is {float(worst[i]):.3g} outside its "
-                    f"{side} limit {limit!r} (more than the tolerance {tol:g}); give a value within "
-                    f"[{float(lower[i])!r}, {float(upper[i])!r}]"
-                )
-        moved = [i for i in range(self.dof) if worst[i] > 0]
-        if not moved:
-            return q, None
-        clamped = torch.minimum(torch.maximum(q, lower.to(q)), upper.to(q))
-        parts = ", ".join(f"'{self.joint_names[i]}' by {float(worst[i]):.2g}" for i in moved)
-        return clamped, f"{what}: clamped onto the joint limits (within the tolerance {tol:g}): {parts}"
+        return clamp_within_limits(q, *self._joint_limits, self.joint_names, tol=tol, what=what)
 
     # ------------------------------------------------------------------ helpers
     def _check_q(self, q) -> torch.Tensor:
