@@ -14,6 +14,7 @@ from .base import Robot
 from .point import PointRobot
 
 ENV_VAR = "TORCH_GVIMP_ROBOTS"
+PANDA_FINGERS_OPEN = 0.04   # m: each Panda finger's full travel; finger 2 mimics finger 1
 
 
 def robots_dir() -> Path:
@@ -40,6 +41,17 @@ _REGISTRY: dict[str, tuple[str, Callable[..., Robot]]] = {
     "wam": (
         "7-DOF Barrett WAM from its DH parameters, 16 collision spheres (SPEC.md section 2)",
         _urdf("wam", "wam.urdf"),
+    ),
+    "panda": (
+        "7-DOF Franka Emika Panda from Franka's modified-DH table, with hand and fingers (locked open "
+        "at 0.04 m), 37 collision spheres; skipped self-collision pairs in robots/panda/panda.srdf",
+        _urdf("panda", "panda.urdf", end_link="panda_link8",
+              locked_joints={"panda_finger_joint1": PANDA_FINGERS_OPEN}),
+    ),
+    "ur5": (
+        "6-DOF Universal Robots UR5 from its DH parameters, no gripper (tool0 is the flange), "
+        "29 collision spheres; skipped self-collision pairs in robots/ur5/ur5.srdf",
+        _urdf("ur5", "ur5.urdf"),
     ),
     "planar_2link": (
         "planar arm, two revolute links of 0.5 m, 21 spheres of radius 0.05 every 0.05 m, 2D workspace",
