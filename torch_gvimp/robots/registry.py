@@ -42,6 +42,14 @@ _REGISTRY: dict[str, tuple[str, Callable[..., Robot]]] = {
         "7-DOF Barrett WAM from its DH parameters, 16 collision spheres (SPEC.md section 2)",
         _urdf("wam", "wam.urdf"),
     ),
+    "planar_2link": (
+        "planar arm, two revolute links of 0.5 m, 21 spheres of radius 0.05 every 0.05 m, 2D workspace",
+        _urdf("planar_2link", "planar_2link.urdf", workspace_dim=2),
+    ),
+    "point2d": ("point robot in the plane: one sphere at q (keyword radius, default 1.0)",
+                lambda **kw: PointRobot(dim=2, **kw)),
+    "point3d": ("point robot in space: one sphere at q (keyword radius, default 1.0)",
+                lambda **kw: PointRobot(dim=3, **kw)),
     "panda": (
         "7-DOF Franka Emika Panda from Franka's modified-DH table, with hand and fingers (locked open "
         "at 0.04 m), 37 collision spheres; skipped self-collision pairs in robots/panda/panda.srdf",
@@ -53,14 +61,6 @@ _REGISTRY: dict[str, tuple[str, Callable[..., Robot]]] = {
         "29 collision spheres; skipped self-collision pairs in robots/ur5/ur5.srdf",
         _urdf("ur5", "ur5.urdf"),
     ),
-    "planar_2link": (
-        "planar arm, two revolute links of 0.5 m, 21 spheres of radius 0.05 every 0.05 m, 2D workspace",
-        _urdf("planar_2link", "planar_2link.urdf", workspace_dim=2),
-    ),
-    "point2d": ("point robot in the plane: one sphere at q (keyword radius, default 1.0)",
-                lambda **kw: PointRobot(dim=2, **kw)),
-    "point3d": ("point robot in space: one sphere at q (keyword radius, default 1.0)",
-                lambda **kw: PointRobot(dim=3, **kw)),
 }
 
 
