@@ -1,5 +1,5 @@
 """Write the shipped Franka Panda and UR5: URDFs from the published kinematic parameters, collision
-capsules and collision spheres from example-robot-data's collision geometry.
+primitives and collision spheres from example-robot-data's collision geometry.
 
     python scripts/build_shipped_arms.py        # writes robots/panda/{panda.urdf, spheres.yaml}
                                                 #        robots/ur5/{ur5.urdf, spheres.yaml}
@@ -18,9 +18,9 @@ joint axis at height d_i (the convention of Universal Robots' current ROS descri
 Geometry, from example-robot-data (a test dependency, not needed at run time): the collision
 elements of each reference link are expressed in our link frame by the constant transform
 ``T_ours(q)^-1 T_ref(q)`` (computed at q = 0, checked constant at random q).  For each link:
-* the URDF collision element is one capsule (a cylinder and its two end spheres) holding every
-  vertex of the reference geometry; a capsule is convex, so it holds the reference solid
-  (coarse: about 1.4x the radius of the Panda's links, which are L-shaped);
+* the URDF collision element is one convex primitive holding every vertex of the reference
+  geometry, hence its solid: the smallest of a capsule (cylinder + end spheres), the oriented
+  bounding box and the minimum bounding cylinder (1.3x to 2.4x the reference volume);
 * the collision spheres are fitted with :func:`torch_gvimp.robots.spheres.fit_spheres`
   (every surface point within ``TOLERANCE`` of their union, exactly; the test checks it on
   samples).
@@ -94,30 +94,30 @@ def mdh_origin(a_prev: float, d: float, alpha_prev: float) -> tuple[tuple, tuple
 
 # ------------------------------------------------------------------------------ URDF text
 def _num(v: float) -> str:
-    return "0" if v == 0 else repr(float(v))
+    v = float(v)
+    return str(int(v)) if v.is_integer() else repr(v)
 
 
 def _origin(xyz, rpy) -> str:
     return f'<origin xyz="{" ".join(_num(v) for v in xyz)}" rpy="{" ".join(_num(v) for v in rpy)}"/>'
 
 
-def _capsule_xml(capsule, indent="    ") -> str:
-    """A capsule as <visual>/<collision> elements: a cylinder along the segment and two spheres."""
-    a, b, r = capsule
+def _elements_xml(elements, indent="    ") -> str:
+    """<visual> and <collision> for each (geometry xml, xyz, rpy) element."""
     out = []
-    axis = b - a
-    length = float(np.linalg.norm(axis))
-    elements = [(f'<sphere radius="{_num(round(r, 4))}"/>', p, (0.0, 0.0, 0.0)) for p in (a, b)]
-    if length > 1e-9:
-        rpy = _rpy_z_to(axis / length)
-        elements.insert(0, (f'<cylinder radius="{_num(round(r, 4))}" length="{_num(round(length, 4))}"/>',
-                            (a + b) / 2, rpy))
     for tag in ("visual", "collision"):
         for geom, xyz, rpy in elements:
             xyz = tuple(round(float(v), 4) for v in xyz)
             rpy = tuple(round(float(v), 6) for v in rpy)
             out.append(f"{indent}<{tag}>{_origin(xyz, rpy)}<geometry>{geom}</geometry></{tag}>")
     return "\n".join(out)
+
+
+def _rpy(M: np.ndarray) -> tuple[float, float, float]:
+    """URDF rpy (fixed x, y, z) of a rotation matrix (3x3 or 4x4)."""
+    H = np.eye(4)
+    H[:3, :3] = np.asarray(M)[:3, :3]
+    return tuple(trimesh.transformations.euler_from_matrix(H, axes="sxyz"))
 
 
 def _rpy_z_to(u: np.ndarray) -> tuple[float, float, float]:
@@ -129,9 +129,7 @@ def _rpy_z_to(u: np.ndarray) -> tuple[float, float, float]:
     else:
         K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
         R = np.eye(3) + K + K @ K / (1 + c)
-    M = np.eye(4)
-    M[:3, :3] = R
-    return tuple(trimesh.transformations.euler_from_matrix(M, axes="sxyz"))
+    return _rpy(R)
 
 
 def _joint(name, jtype, parent, child, xyz, rpy, limit=None, axis=(0, 0, 1), mimic=None) -> str:
@@ -148,28 +146,27 @@ def _joint(name, jtype, parent, child, xyz, rpy, limit=None, axis=(0, 0, 1), mim
     return "\n".join(lines)
 
 
-def _link(name, capsules=None) -> str:
-    if not capsules:
+def _link(name, elements=None) -> str:
+    if not elements:
         return f'  <link name="{name}"/>'
-    body = "\n".join(_capsule_xml(c) for c in capsules)
-    return f'  <link name="{name}">\n{body}\n  </link>'
+    return f'  <link name="{name}">\n{_elements_xml(elements)}\n  </link>'
 
 
 # ------------------------------------------------------------------------------ the two arms
-def panda_urdf(capsules: dict) -> str:
+def panda_urdf(geometry: dict) -> str:
     parts = []
     links = [f"panda_link{i}" for i in range(9)]
-    parts.append(_link("panda_link0", capsules.get("panda_link0")))
+    parts.append(_link("panda_link0", geometry.get("panda_link0")))
     for i, (a, d, alpha) in enumerate(PANDA_MDH):
         xyz, rpy = mdh_origin(a, d, alpha)
         lo, hi = PANDA_LIMITS[i]
-        parts.append(_link(links[i + 1], capsules.get(links[i + 1])))
+        parts.append(_link(links[i + 1], geometry.get(links[i + 1])))
         parts.append(_joint(f"panda_joint{i + 1}", "revolute", links[i], links[i + 1], xyz, rpy,
                             (lo, hi, PANDA_EFFORT[i], PANDA_VELOCITY[i])))
     xyz, rpy = mdh_origin(*PANDA_FLANGE)
     parts.append(_link("panda_link8"))
     parts.append(_joint("panda_joint8", "fixed", "panda_link7", "panda_link8", xyz, rpy))
-    parts.append(_link("panda_hand", capsules.get("panda_hand")))
+    parts.append(_link("panda_hand", geometry.get("panda_hand")))
     parts.append(_joint("panda_hand_joint", "fixed", "panda_link8", "panda_hand", (0, 0, 0),
                         (0, 0, PANDA_HAND_YAW)))
     parts.append(_link("panda_hand_tcp"))
@@ -177,7 +174,7 @@ def panda_urdf(capsules: dict) -> str:
                         (0, 0, PANDA_TCP_Z), (0, 0, 0)))
     finger_limit = (0.0, PANDA_FINGER_TRAVEL, 100.0, 0.2)
     for side, name, axis in (("left", "panda_finger_joint1", (0, 1, 0)), ("right", "panda_finger_joint2", (0, -1, 0))):
-        parts.append(_link(f"panda_{side}finger", capsules.get(f"panda_{side}finger")))
+        parts.append(_link(f"panda_{side}finger", geometry.get(f"panda_{side}finger")))
         parts.append(_joint(name, "prismatic", "panda_hand", f"panda_{side}finger", (0, 0, PANDA_FINGER_Z),
                             (0, 0, 0), finger_limit, axis=axis,
                             mimic="panda_finger_joint1" if side == "right" else None))
@@ -191,16 +188,16 @@ def panda_urdf(capsules: dict) -> str:
   0.0584 above it, 0 .. 0.04 m each along +-y of the hand, finger 2 mimicking finger 1.
   Joint limits, velocities and torques: Franka's datasheet.  Link frames, names and joint zeros are
   those of Franka's own description (franka_description, example-robot-data).
-  Collision/visual: one capsule (cylinder + end spheres) per link that holds the link's collision
-  geometry in example-robot-data.  Collision spheres for planning: spheres.yaml.
+  Collision/visual: one box, cylinder or capsule (cylinder + end spheres) per link that
+  holds the link's collision geometry in example-robot-data.  Collision spheres for planning: spheres.yaml.
 -->
 <robot name="panda">
 """
     return header + "\n".join(parts) + "\n</robot>\n"
 
 
-def ur5_urdf(capsules: dict) -> str:
-    parts = [_link("base_link", capsules.get("base_link")), _link("base")]
+def ur5_urdf(geometry: dict) -> str:
+    parts = [_link("base_link", geometry.get("base_link")), _link("base")]
     parts.append(_joint("base_link-base_fixed_joint", "fixed", "base_link", "base", (0, 0, 0), (0, 0, PI)))
     a_prev, alpha_prev = [0.0] + UR5_A[:-1], [0.0] + UR5_ALPHA[:-1]
     for i in range(6):
@@ -208,7 +205,7 @@ def ur5_urdf(capsules: dict) -> str:
         if i == 0:
             rpy = (0.0, 0.0, PI)   # the DH base is base_link rotated by pi about z
         lo, hi = UR5_LIMITS[i]
-        parts.append(_link(UR5_LINKS[i + 1], capsules.get(UR5_LINKS[i + 1])))
+        parts.append(_link(UR5_LINKS[i + 1], geometry.get(UR5_LINKS[i + 1])))
         parts.append(_joint(UR5_JOINTS[i], "revolute", UR5_LINKS[i], UR5_LINKS[i + 1], xyz, rpy,
                             (lo, hi, UR5_EFFORT[i], UR5_VELOCITY[i])))
     # a_6 = alpha_6 = 0: the DH frame 6 (the controller's tool flange, ROS tool0) is wrist_3_link.
@@ -229,8 +226,8 @@ def ur5_urdf(capsules: dict) -> str:
   base (DH frame 0); tool0 = wrist_3_link is the controller's tool flange (DH frame 6); "flange" is
   tool0 with x out of the flange (ROS-Industrial).  No gripper.
   Limits: +-2 pi on every joint, +-pi on the elbow (Universal Robots' ROS description).
-  Collision/visual: one capsule (cylinder + end spheres) per link that holds the link's collision
-  mesh in example-robot-data.  Collision spheres for planning: spheres.yaml.
+  Collision/visual: one box, cylinder or capsule (cylinder + end spheres) per link that
+  holds the link's collision mesh in example-robot-data.  Collision spheres for planning: spheres.yaml.
 -->
 <robot name="ur5">
 """
@@ -283,15 +280,44 @@ def frame_offsets(ours: yourdfpy.URDF, ref: yourdfpy.URDF, links, base: str) -> 
     return out
 
 
-def capsule_of_parts(parts: list[sph.GeometryPart]) -> tuple:
-    """A capsule holding every vertex of ``parts``, hence (convex) their solids.
+PAD = 1.5e-4   # m added to every half-size and radius: the URDF rounds positions to 0.1 mm
 
-    Its axis is the principal direction of the surface subdivided to 2 cm triangles (the
-    reference meshes are coarse hulls whose vertices crowd at the ends).
+
+def hull_of_parts(parts: list[sph.GeometryPart]) -> tuple[str, float, list[tuple]]:
+    """The smallest (by volume) of three convex primitives holding every vertex of ``parts``, hence
+    (convexity) their solids: a capsule (cylinder + two end spheres) along the principal direction,
+    the oriented bounding box, the minimum-volume bounding cylinder.
+
+    Returns:
+        (kind, volume, URDF elements [(geometry xml, xyz, rpy), ...]).
     """
-    points = np.concatenate([trimesh.remesh.subdivide_to_size(p.mesh.vertices, p.mesh.faces, 0.02)[0]
-                             for p in parts])
-    return capsule_of(points)
+    mesh = trimesh.util.concatenate([p.mesh for p in parts])
+    points = np.asarray(mesh.vertices)
+    # The capsule axis: principal direction of the surface subdivided to 2 cm triangles (the
+    # reference meshes are coarse hulls whose vertices crowd at the ends).
+    dense = np.concatenate([trimesh.remesh.subdivide_to_size(p.mesh.vertices, p.mesh.faces, 0.02)[0]
+                            for p in parts])
+    a, b, r = capsule_of(dense)
+    r += PAD
+    length = float(np.linalg.norm(b - a))
+    capsule = [(f'<sphere radius="{_num(round(r, 4))}"/>', p, (0.0, 0.0, 0.0)) for p in (a, b)]
+    if length > 1e-9:
+        capsule.insert(0, (f'<cylinder radius="{_num(round(r, 4))}" length="{_num(round(length, 4))}"/>',
+                           (a + b) / 2, _rpy_z_to((b - a) / length)))
+    candidates = [("capsule", math.pi * r * r * length + 4.0 / 3.0 * math.pi * r ** 3, capsule)]
+
+    to_box, extents = trimesh.bounds.oriented_bounds(points)
+    extents = np.asarray(extents) + 2 * PAD
+    box = np.linalg.inv(to_box)
+    size = " ".join(_num(round(float(e), 4)) for e in extents)
+    candidates.append(("box", float(np.prod(extents)), [(f'<box size="{size}"/>', box[:3, 3], _rpy(box))]))
+
+    cyl = trimesh.bounds.minimum_cylinder(points)
+    cr, ch = cyl["radius"] + PAD, cyl["height"] + 2 * PAD
+    candidates.append(("cylinder", math.pi * cr * cr * ch,
+                       [(f'<cylinder radius="{_num(round(cr, 4))}" length="{_num(round(ch, 4))}"/>',
+                         cyl["transform"][:3, 3], _rpy(cyl["transform"]))]))
+    return min(candidates, key=lambda c: c[1])
 
 
 def _segment_distance(points, a, b):
@@ -312,7 +338,7 @@ def capsule_of(points: np.ndarray):
         if hi < lo:
             lo = hi = (t.min() + t.max()) / 2
         a, b = c + lo * axis, c + hi * axis
-        r = _segment_distance(points, a, b).max() + 1e-4  # 0.1 mm for the rounding in the URDF
+        r = _segment_distance(points, a, b).max()
         vol = math.pi * r * r * np.linalg.norm(b - a) + 4.0 / 3.0 * math.pi * r ** 3
         if best is None or vol < best[0]:
             best = (vol, a, b, r)
@@ -330,11 +356,11 @@ def build(name: str) -> None:
     ours = load_reference(bare)
     base = "panda_link0" if name == "panda" else "base_link"
     offsets = frame_offsets(ours, ref, links, base)
-    capsules, spheres = {}, {}
+    geometry, spheres = {}, {}
     for link in links:
         parts = [sph.GeometryPart(mesh=p.mesh.copy().apply_transform(offsets[link]), error=p.error)
                  for p in reference_parts(ref, link)]
-        capsules[link] = [capsule_of_parts(parts)]
+        kind, volume, geometry[link] = hull_of_parts(parts)
         if link == "panda_rightfinger":   # the right finger is the left one turned by pi about z
             left = spheres["panda_leftfinger"]
             spheres[link] = np.column_stack([-left[:, 0], -left[:, 1], left[:, 2], left[:, 3]])
@@ -342,9 +368,9 @@ def build(name: str) -> None:
             tol = TOLERANCE_HAND if link in HAND_LINKS else TOLERANCE
             spheres[link] = sph.fit_spheres(parts, tolerance=tol, max_spheres=MAX_SPHERES,
                                             min_improvement=MIN_IMPROVEMENT)
-        radii = ", ".join(f"{c[2]:.4f}" for c in capsules[link])
-        print(f"{name} {link}: {len(spheres[link])} spheres, capsule radii {radii}")
-    bare.write_text(write(capsules))
+        solid = sum(p.mesh.volume for p in parts)
+        print(f"{name} {link}: {len(spheres[link])} spheres; collision {kind}, {volume / solid:.2f} x the volume")
+    bare.write_text(write(geometry))
     total = sum(len(v) for v in spheres.values())
     sph.save_spheres(
         folder / "spheres.yaml",

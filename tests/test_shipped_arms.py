@@ -207,9 +207,9 @@ def test_spheres_cover_example_robot_data_collision_geometry(name, arms, panda_f
 
 @needs_erd
 @pytest.mark.parametrize("name", ["panda", "ur5"])
-def test_urdf_capsules_hold_the_reference_geometry(name):
-    """The URDF's own collision elements (capsules: cylinder + end spheres) contain the reference
-    collision geometry: no sampled surface point is outside them."""
+def test_urdf_collision_primitives_hold_the_reference_geometry(name):
+    """The URDF's own collision elements (one box, cylinder or capsule per link) contain the
+    reference collision geometry: no sampled surface point is outside them."""
     ours = URDFRobot(robots_dir() / name / f"{name}.urdf", spheres=robots_dir() / name / "spheres.yaml")
     ref = _reference(name)
     base = "panda_link0" if name == "panda" else "base_link"
@@ -224,7 +224,7 @@ def test_urdf_capsules_hold_the_reference_geometry(name):
         inside = np.zeros(len(local), dtype=bool)
         for p in parts:   # cylinders are tessellated: allow their tessellation error
             inside |= trimesh.proximity.signed_distance(p.mesh, in_ours) >= -p.error - 1e-6
-        assert inside.all(), f"{link}: {np.count_nonzero(~inside)} reference points outside the capsules"
+        assert inside.all(), f"{link}: {np.count_nonzero(~inside)} reference points outside its collision elements"
 
 
 # ------------------------------------------------------------------------------ skipped pairs

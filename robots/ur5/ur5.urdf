@@ -11,17 +11,13 @@
   base (DH frame 0); tool0 = wrist_3_link is the controller's tool flange (DH frame 6); "flange" is
   tool0 with x out of the flange (ROS-Industrial).  No gripper.
   Limits: +-2 pi on every joint, +-pi on the elbow (Universal Robots' ROS description).
-  Collision/visual: one capsule (cylinder + end spheres) per link that holds the link's collision
-  mesh in example-robot-data.  Collision spheres for planning: spheres.yaml.
+  Collision/visual: one box, cylinder or capsule (cylinder + end spheres) per link that
+  holds the link's collision mesh in example-robot-data.  Collision spheres for planning: spheres.yaml.
 -->
 <robot name="ur5">
   <link name="base_link">
-    <visual><origin xyz="-0.0046 -0.0168 0.0075" rpy="-1.569966 0.221939 -0.221756"/><geometry><cylinder radius="0.0751" length="0.0401"/></geometry></visual>
-    <visual><origin xyz="-0.009 -0.0364 0.0075" rpy="0 0 0"/><geometry><sphere radius="0.0751"/></geometry></visual>
-    <visual><origin xyz="-0.0001 0.0028 0.0075" rpy="0 0 0"/><geometry><sphere radius="0.0751"/></geometry></visual>
-    <collision><origin xyz="-0.0046 -0.0168 0.0075" rpy="-1.569966 0.221939 -0.221756"/><geometry><cylinder radius="0.0751" length="0.0401"/></geometry></collision>
-    <collision><origin xyz="-0.009 -0.0364 0.0075" rpy="0 0 0"/><geometry><sphere radius="0.0751"/></geometry></collision>
-    <collision><origin xyz="-0.0001 0.0028 0.0075" rpy="0 0 0"/><geometry><sphere radius="0.0751"/></geometry></collision>
+    <visual><origin xyz="0.0047 -0.0057 0.009" rpy="-1.852448 1.570783 0.4031"/><geometry><box size="0.0243 0.1473 0.1624"/></geometry></visual>
+    <collision><origin xyz="0.0047 -0.0057 0.009" rpy="-1.852448 1.570783 0.4031"/><geometry><box size="0.0243 0.1473 0.1624"/></geometry></collision>
   </link>
   <link name="base"/>
   <joint name="base_link-base_fixed_joint" type="fixed">
@@ -30,94 +26,70 @@
     <origin xyz="0 0 0" rpy="0 0 3.141592653589793"/>
   </joint>
   <link name="shoulder_link">
-    <visual><origin xyz="0.0001 -0.0037 -0.002" rpy="0.573829 0.10841 0.032016"/><geometry><cylinder radius="0.0879" length="0.0049"/></geometry></visual>
-    <visual><origin xyz="-0.0002 -0.0024 -0.0041" rpy="0 0 0"/><geometry><sphere radius="0.0879"/></geometry></visual>
-    <visual><origin xyz="0.0004 -0.005 0" rpy="0 0 0"/><geometry><sphere radius="0.0879"/></geometry></visual>
-    <collision><origin xyz="0.0001 -0.0037 -0.002" rpy="0.573829 0.10841 0.032016"/><geometry><cylinder radius="0.0879" length="0.0049"/></geometry></collision>
-    <collision><origin xyz="-0.0002 -0.0024 -0.0041" rpy="0 0 0"/><geometry><sphere radius="0.0879"/></geometry></collision>
-    <collision><origin xyz="0.0004 -0.005 0" rpy="0 0 0"/><geometry><sphere radius="0.0879"/></geometry></collision>
+    <visual><origin xyz="0 -0.0054 0.0016" rpy="-3.141592 0 -3.14157"/><geometry><box size="0.1192 0.1305 0.134"/></geometry></visual>
+    <collision><origin xyz="0 -0.0054 0.0016" rpy="-3.141592 0 -3.14157"/><geometry><box size="0.1192 0.1305 0.134"/></geometry></collision>
   </link>
   <joint name="shoulder_pan_joint" type="revolute">
     <parent link="base_link"/>
     <child link="shoulder_link"/>
     <origin xyz="0 0 0.089159" rpy="0 0 3.141592653589793"/>
-    <axis xyz="0 0 1.0"/>
-    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="150.0" velocity="3.15"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="150" velocity="3.15"/>
   </joint>
   <link name="upper_arm_link">
-    <visual><origin xyz="-0.2126 0.0002 0.1405" rpy="-1.396498 -1.566369 1.392139"/><geometry><cylinder radius="0.0919" length="0.4253"/></geometry></visual>
-    <visual><origin xyz="0.0001 -0.0008 0.1404" rpy="0 0 0"/><geometry><sphere radius="0.0919"/></geometry></visual>
-    <visual><origin xyz="-0.4252 0.0011 0.1407" rpy="0 0 0"/><geometry><sphere radius="0.0919"/></geometry></visual>
-    <collision><origin xyz="-0.2126 0.0002 0.1405" rpy="-1.396498 -1.566369 1.392139"/><geometry><cylinder radius="0.0919" length="0.4253"/></geometry></collision>
-    <collision><origin xyz="0.0001 -0.0008 0.1404" rpy="0 0 0"/><geometry><sphere radius="0.0919"/></geometry></collision>
-    <collision><origin xyz="-0.4252 0.0011 0.1407" rpy="0 0 0"/><geometry><sphere radius="0.0919"/></geometry></collision>
+    <visual><origin xyz="-0.2126 0 0.1375" rpy="1.570796 0 1.571667"/><geometry><box size="0.1197 0.1341 0.5449"/></geometry></visual>
+    <collision><origin xyz="-0.2126 0 0.1375" rpy="1.570796 0 1.571667"/><geometry><box size="0.1197 0.1341 0.5449"/></geometry></collision>
   </link>
   <joint name="shoulder_lift_joint" type="revolute">
     <parent link="shoulder_link"/>
     <child link="upper_arm_link"/>
     <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
-    <axis xyz="0 0 1.0"/>
-    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="150.0" velocity="3.15"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="150" velocity="3.15"/>
   </joint>
   <link name="forearm_link">
-    <visual><origin xyz="-0.1859 -0.0007 0.0206" rpy="-3.105831 -1.49294 3.102933"/><geometry><cylinder radius="0.0702" length="0.4162"/></geometry></visual>
-    <visual><origin xyz="0.0216 -0.0013 0.0368" rpy="0 0 0"/><geometry><sphere radius="0.0702"/></geometry></visual>
-    <visual><origin xyz="-0.3934 -0.0001 0.0044" rpy="0 0 0"/><geometry><sphere radius="0.0702"/></geometry></visual>
-    <collision><origin xyz="-0.1859 -0.0007 0.0206" rpy="-3.105831 -1.49294 3.102933"/><geometry><cylinder radius="0.0702" length="0.4162"/></geometry></collision>
-    <collision><origin xyz="0.0216 -0.0013 0.0368" rpy="0 0 0"/><geometry><sphere radius="0.0702"/></geometry></collision>
-    <collision><origin xyz="-0.3934 -0.0001 0.0044" rpy="0 0 0"/><geometry><sphere radius="0.0702"/></geometry></collision>
+    <visual><origin xyz="-0.1858 -0.009 0.0152" rpy="-2.896717 1.551023 0.293868"/><geometry><box size="0.1063 0.1165 0.4902"/></geometry></visual>
+    <collision><origin xyz="-0.1858 -0.009 0.0152" rpy="-2.896717 1.551023 0.293868"/><geometry><box size="0.1063 0.1165 0.4902"/></geometry></collision>
   </link>
   <joint name="elbow_joint" type="revolute">
     <parent link="upper_arm_link"/>
     <child link="forearm_link"/>
     <origin xyz="-0.425 0 0" rpy="0 0 0"/>
-    <axis xyz="0 0 1.0"/>
-    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="150.0" velocity="3.15"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="150" velocity="3.15"/>
   </joint>
   <link name="wrist_1_link">
-    <visual><origin xyz="0 0.0038 -0.0024" rpy="1.408156 -0.015111 -0.012833"/><geometry><cylinder radius="0.0578" length="0.0176"/></geometry></visual>
-    <visual><origin xyz="0.0001 0.0125 -0.0038" rpy="0 0 0"/><geometry><sphere radius="0.0578"/></geometry></visual>
-    <visual><origin xyz="-0.0002 -0.0049 -0.001" rpy="0 0 0"/><geometry><sphere radius="0.0578"/></geometry></visual>
-    <collision><origin xyz="0 0.0038 -0.0024" rpy="1.408156 -0.015111 -0.012833"/><geometry><cylinder radius="0.0578" length="0.0176"/></geometry></collision>
-    <collision><origin xyz="0.0001 0.0125 -0.0038" rpy="0 0 0"/><geometry><sphere radius="0.0578"/></geometry></collision>
-    <collision><origin xyz="-0.0002 -0.0049 -0.001" rpy="0 0 0"/><geometry><sphere radius="0.0578"/></geometry></collision>
+    <visual><origin xyz="0.0001 0.0048 -0.003" rpy="1.570797 1e-06 0"/><geometry><box size="0.0778 0.0853 0.105"/></geometry></visual>
+    <collision><origin xyz="0.0001 0.0048 -0.003" rpy="1.570797 1e-06 0"/><geometry><box size="0.0778 0.0853 0.105"/></geometry></collision>
   </link>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/>
     <child link="wrist_1_link"/>
     <origin xyz="-0.39225 0 0.10915" rpy="0 0 0"/>
-    <axis xyz="0 0 1.0"/>
-    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="28.0" velocity="3.2"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="28" velocity="3.2"/>
   </joint>
   <link name="wrist_2_link">
-    <visual><origin xyz="-0.0005 -0.0038 -0.0032" rpy="1.715912 -0.018194 -0.021045"/><geometry><cylinder radius="0.0573" length="0.0206"/></geometry></visual>
-    <visual><origin xyz="-0.0004 0.0063 -0.0017" rpy="0 0 0"/><geometry><sphere radius="0.0573"/></geometry></visual>
-    <visual><origin xyz="-0.0007 -0.014 -0.0046" rpy="0 0 0"/><geometry><sphere radius="0.0573"/></geometry></visual>
-    <collision><origin xyz="-0.0005 -0.0038 -0.0032" rpy="1.715912 -0.018194 -0.021045"/><geometry><cylinder radius="0.0573" length="0.0206"/></geometry></collision>
-    <collision><origin xyz="-0.0004 0.0063 -0.0017" rpy="0 0 0"/><geometry><sphere radius="0.0573"/></geometry></collision>
-    <collision><origin xyz="-0.0007 -0.014 -0.0046" rpy="0 0 0"/><geometry><sphere radius="0.0573"/></geometry></collision>
+    <visual><origin xyz="-0.0001 -0.0048 -0.0034" rpy="1.570798 2e-06 -3.14159"/><geometry><box size="0.0779 0.0845 0.105"/></geometry></visual>
+    <collision><origin xyz="-0.0001 -0.0048 -0.0034" rpy="1.570798 2e-06 -3.14159"/><geometry><box size="0.0779 0.0845 0.105"/></geometry></collision>
   </link>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link"/>
     <child link="wrist_2_link"/>
     <origin xyz="0 -0.09465 0" rpy="1.5707963267948966 0 0"/>
-    <axis xyz="0 0 1.0"/>
-    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="28.0" velocity="3.2"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="28" velocity="3.2"/>
   </joint>
   <link name="wrist_3_link">
-    <visual><origin xyz="0.0003 -0.0027 -0.0162" rpy="-1.477763 0.151083 -0.137687"/><geometry><cylinder radius="0.043" length="0.0044"/></geometry></visual>
-    <visual><origin xyz="0 -0.0049 -0.0164" rpy="0 0 0"/><geometry><sphere radius="0.043"/></geometry></visual>
-    <visual><origin xyz="0.0007 -0.0006 -0.016" rpy="0 0 0"/><geometry><sphere radius="0.043"/></geometry></visual>
-    <collision><origin xyz="0.0003 -0.0027 -0.0162" rpy="-1.477763 0.151083 -0.137687"/><geometry><cylinder radius="0.043" length="0.0044"/></geometry></collision>
-    <collision><origin xyz="0 -0.0049 -0.0164" rpy="0 0 0"/><geometry><sphere radius="0.043"/></geometry></collision>
-    <collision><origin xyz="0.0007 -0.0006 -0.016" rpy="0 0 0"/><geometry><sphere radius="0.043"/></geometry></collision>
+    <visual><origin xyz="0.0004 -0.0028 -0.0177" rpy="3.141593 0 2.513274"/><geometry><cylinder radius="0.0406" length="0.0348"/></geometry></visual>
+    <collision><origin xyz="0.0004 -0.0028 -0.0177" rpy="3.141593 0 2.513274"/><geometry><cylinder radius="0.0406" length="0.0348"/></geometry></collision>
   </link>
   <joint name="wrist_3_joint" type="revolute">
     <parent link="wrist_2_link"/>
     <child link="wrist_3_link"/>
     <origin xyz="0 0.0823 0" rpy="-1.5707963267948966 0 0"/>
-    <axis xyz="0 0 1.0"/>
-    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="28.0" velocity="3.2"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="28" velocity="3.2"/>
   </joint>
   <link name="flange"/>
   <joint name="wrist_3-flange" type="fixed">
