@@ -268,7 +268,8 @@ def frame_offsets(ours: yourdfpy.URDF, ref: yourdfpy.URDF, links, base: str) -> 
     assert names == ref.actuated_joint_names[: len(names)]
     rng = np.random.default_rng(0)
     out = {}
-    for k, q in enumerate([np.zeros(len(ref.actuated_joint_names))] + [rng.uniform(-2, 2, len(ref.actuated_joint_names)) for _ in range(3)]):
+    n = len(ref.actuated_joint_names)
+    for k, q in enumerate([np.zeros(n)] + [rng.uniform(-2, 2, n) for _ in range(3)]):
         ref.update_cfg(q)
         ours.update_cfg(q[: len(names)])
         for link in links:

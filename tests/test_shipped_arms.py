@@ -150,6 +150,11 @@ def test_ur5_fk_matches_example_robot_data(arms):
     # 1e-6: example-robot-data writes pi/2 as 1.57079632679 (3e-12 short)
     assert np.abs(ours[..., :3, 3] - ref[..., :3, 3]).max() < 1e-6
     assert np.abs(ours[..., :3, :3] - ref[..., :3, :3]).max() < 1e-6
+    # our "flange" (x out of the flange, Universal Robots' current convention) is the old ee_link
+    # turned by pi about its x axis
+    flange = robot.link_transforms(torch.tensor(q, dtype=F64), ["flange"]).numpy()[:, 0] @ _rot("x", math.pi)
+    ee = _ref_transforms(_reference("ur5"), q, ["ee_link"], "base_link")[:, 0]
+    assert np.abs(flange - ee).max() < 1e-6
     # the DH check that needs no reference: at q = 0 tool0 is at (a2 + a3, -(d4 + d6), d1 - d5) in
     # the controller's base (DH frame 0), pointing along -y there
     T = robot.link_transforms(torch.zeros(1, 6, dtype=F64), ["base", "tool0"])[0].numpy()
@@ -285,8 +290,8 @@ def test_never_pairs_stay_apart_on_fresh_samples(name, arms, panda_full):
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_srdf_is_what_the_script_computes(name, tmp_path):
     """scripts/compute_skipped_pairs.py reproduces the shipped SRDF, and its own FK is URDFRobot's."""
-    spec = importlib.util.spec_from_file_location("compute_skipped_pairs",
-                                                  Path(__file__).resolve().parents[1] / "scripts" / "compute_skipped_pairs.py")
+    path = Path(__file__).resolve().parents[1] / "scripts" / "compute_skipped_pairs.py"
+    spec = importlib.util.spec_from_file_location("compute_skipped_pairs", path)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
     urdf, spheres = robots_dir() / name / f"{name}.urdf", robots_dir() / name / "spheres.yaml"
@@ -311,7 +316,8 @@ def test_home_is_self_collision_free_except_skipped_pairs(name, home, arms):
     # and a folded configuration does collide on a checked pair (the check can fail): the UR5's elbow
     # at its limit folds the forearm onto the shoulder; the Panda's elbow at its limit with q6 = 0
     # folds the hand into panda_link5
-    folded = {"panda": [0.0, 0.0, 0.0, -3.0718, 0.0, 0.0, 0.0], "ur5": [0.0, -math.pi / 2, math.pi, 0.0, 0.0, 0.0]}[name]
+    folded = {"panda": [0.0, 0.0, 0.0, -3.0718, 0.0, 0.0, 0.0],
+              "ur5": [0.0, -math.pi / 2, math.pi, 0.0, 0.0, 0.0]}[name]
     folded_gaps = _pair_gaps(robot, torch.tensor([folded], dtype=F64))
     assert min(float(g[0]) for p, g in folded_gaps.items() if p not in skipped) < 0
 
