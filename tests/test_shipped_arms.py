@@ -335,8 +335,9 @@ def test_load_gives_the_planning_groups(arms):
     assert {"panda_hand", "panda_leftfinger", "panda_rightfinger"} <= set(panda.spheres)
     T = panda.link_transforms(torch.tensor([PANDA_HOME], dtype=F64), ["panda_leftfinger", "panda_rightfinger"])[0]
     assert float(torch.linalg.norm(T[0, :3, 3] - T[1, :3, 3])) == pytest.approx(0.08, abs=1e-12)
-    for name in ("panda", "ur5"):
-        assert name in available() and name in tg.robots.available()
+    for name, robot in (("panda", panda), ("ur5", ur5)):
+        assert name in tg.robots.available()
+        assert f"{robot.num_spheres} collision spheres" in available()[name]   # the listing is current
 
 
 def test_cli_lists_the_arms(capsys):
