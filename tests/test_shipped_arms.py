@@ -233,13 +233,18 @@ def test_urdf_collision_primitives_hold_the_reference_geometry(name):
 
 
 # ------------------------------------------------------------------------------ skipped pairs
+# Adjacent (self_pairs.adjacent_link_pairs): joined by one moving joint, counting links on one rigid
+# body as one (panda_link7, panda_link8 and panda_hand are joined by fixed joints).
 ADJACENT = {
     "panda": {("panda_link0", "panda_link1"), ("panda_link1", "panda_link2"), ("panda_link2", "panda_link3"),
               ("panda_link3", "panda_link4"), ("panda_link4", "panda_link5"), ("panda_link5", "panda_link6"),
-              ("panda_link6", "panda_link7"), ("panda_link7", "panda_hand"),        # through panda_link8
+              ("panda_link6", "panda_link7"), ("panda_link6", "panda_hand"), ("panda_link7", "panda_hand"),
+              ("panda_link7", "panda_leftfinger"), ("panda_link7", "panda_rightfinger"),
               ("panda_hand", "panda_leftfinger"), ("panda_hand", "panda_rightfinger")},
     "ur5": {(a, b) for a, b in zip(UR5_LINKS, UR5_LINKS[1:])},
 }
+SKIPPED = {"panda": 32, "ur5": 6}      # Panda: 13 adjacent + 19 never; UR5: 6 adjacent (of 55 and 21 link pairs)
+CHECKED = {"panda": 23, "ur5": 15}
 
 
 def _srdf(name: str) -> dict[frozenset, str]:
@@ -272,37 +277,35 @@ def test_srdf_parses_and_holds_the_adjacent_pairs(name, arms):
     assert set(entries.values()) <= {"Adjacent", "Never", "Always"}
     assert all(link in robot.spheres for pair in entries for link in pair)
     assert {p for p, r in entries.items() if r == "Adjacent"} == {frozenset(p) for p in ADJACENT[name]}
-    # Panda: 10 adjacent + 22 never; UR5: 6 adjacent + 1 never (of 55 and 21 link pairs)
-    assert len(entries) == {"panda": 32, "ur5": 7}[name]
+    assert len(entries) == SKIPPED[name]
 
 
-@pytest.mark.parametrize("name", ["panda", "ur5"])
-def test_never_pairs_stay_apart_on_fresh_samples(name, arms, panda_full):
-    """The 'Never' claims, on samples the SRDF was not computed from (another seed; Panda fingers
-    moving too): those sphere sets never touch."""
-    robot = panda_full if name == "panda" else arms["ur5"]
-    never = [p for p, r in _srdf(name).items() if r == "Never"]
-    gaps = _pair_gaps(robot, torch.tensor(_random_q(robot, 1000, seed=12345), dtype=F64))
+def test_never_pairs_stay_apart_on_fresh_samples(panda_full):
+    """The Panda's 'Never' claims, on samples the SRDF was not computed from (another seed, the
+    fingers moving too): those sphere sets never touch.  (The UR5 has no 'Never' pair.)"""
+    never = [p for p, r in _srdf("panda").items() if r == "Never"]
+    assert len(never) == 19
+    gaps = _pair_gaps(panda_full, torch.tensor(_random_q(panda_full, 1000, seed=12345), dtype=F64))
     closest = {tuple(sorted(p)): float(gaps[p].min()) for p in never}
     assert min(closest.values()) > 0, closest
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda"])
-def test_srdf_is_what_the_script_computes(name, tmp_path):
-    """scripts/compute_skipped_pairs.py reproduces the shipped SRDF, and its own FK is URDFRobot's."""
+def test_srdf_is_what_the_script_computes_and_load_reads_it(name, arms):
+    """scripts/compute_skipped_pairs.py (self_pairs.compute_pairs on the arm with every joint free)
+    reproduces the shipped SRDF, and the loaded arm's self-collision pairs come from that file."""
+    from torch_gvimp.robots.self_pairs import self_pairs
+
     path = Path(__file__).resolve().parents[1] / "scripts" / "compute_skipped_pairs.py"
     spec = importlib.util.spec_from_file_location("compute_skipped_pairs", path)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
-    urdf, spheres = robots_dir() / name / f"{name}.urdf", robots_dir() / name / "spheres.yaml"
-    reasons, _ = script.skipped_pairs(urdf, spheres)
-    assert {frozenset(p): r for p, r in reasons.items()} == _srdf(name)
-    full = URDFRobot(urdf, spheres=spheres)
-    q = _random_q(full, 5, seed=3)
-    T = script.link_transforms(yourdfpy.URDF.load(str(urdf), load_meshes=False, load_collision_meshes=False), q)
-    links = list(full.spheres)
-    ours = full.link_transforms(torch.tensor(q, dtype=F64), links).numpy()
-    assert np.abs(np.stack([T[link] for link in links], 1) - ours).max() < 1e-12
+    computed = script.skipped_pairs(name)
+    assert {frozenset((a, b)): r for a, b, r in computed.disabled} == _srdf(name)
+    loaded = self_pairs(arms[name])
+    assert Path(loaded.source) == robots_dir() / name / f"{name}.srdf"
+    assert len(loaded.link_pairs) == CHECKED[name]
+    assert {frozenset(p) for p in loaded.link_pairs} == {frozenset(p) for p in computed.link_pairs}
 
 
 @pytest.mark.parametrize("name, home", [("panda", PANDA_HOME), ("ur5", UR5_HOME)])
@@ -311,7 +314,7 @@ def test_home_is_self_collision_free_except_skipped_pairs(name, home, arms):
     skipped = _srdf(name)
     gaps = _pair_gaps(robot, torch.tensor([home], dtype=F64))
     checked = {p: float(g[0]) for p, g in gaps.items() if p not in skipped}
-    assert len(checked) == {"panda": 23, "ur5": 14}[name]
+    assert len(checked) == CHECKED[name]
     assert min(checked.values()) > 0, sorted(checked.items(), key=lambda kv: kv[1])[:3]
     # and a folded configuration does collide on a checked pair (the check can fail): the UR5's elbow
     # at its limit folds the forearm onto the shoulder; the Panda's elbow at its limit with q6 = 0

@@ -25,14 +25,20 @@ def robots_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "robots"
 
 
-def _urdf(folder: str, urdf: str, **defaults) -> Callable[..., Robot]:
+def _urdf(folder: str, urdf: str, srdf: str | None = None, **defaults) -> Callable[..., Robot]:
+    """A loader of ``robots/<folder>/<urdf>`` with the folder's spheres.yaml.  With ``srdf``, the
+    robot's ``srdf_file`` names that SRDF, whose ``disable_collisions`` the self-collision pairs
+    then come from (:func:`torch_gvimp.robots.self_pairs.self_pairs`), unless other spheres are given."""
     def make(**kw) -> Robot:
         base = robots_dir() / folder
         args = dict(spheres=base / "spheres.yaml", **defaults)
         args.update(kw)
         from .urdf import URDFRobot   # lazy: pytorch-kinematics and trimesh take seconds to import
 
-        return URDFRobot(base / urdf, **args)
+        robot = URDFRobot(base / urdf, **args)
+        if srdf is not None and "spheres" not in kw:   # the SRDF was computed for the shipped spheres
+            robot.srdf_file = base / srdf
+        return robot
 
     return make
 
@@ -53,13 +59,13 @@ _REGISTRY: dict[str, tuple[str, Callable[..., Robot]]] = {
     "panda": (
         "7-DOF Franka Emika Panda from Franka's modified-DH table, with hand and fingers (locked open "
         "at 0.04 m), 37 collision spheres; skipped self-collision pairs in robots/panda/panda.srdf",
-        _urdf("panda", "panda.urdf", end_link="panda_link8",
+        _urdf("panda", "panda.urdf", srdf="panda.srdf", end_link="panda_link8",
               locked_joints={"panda_finger_joint1": PANDA_FINGERS_OPEN}),
     ),
     "ur5": (
         "6-DOF Universal Robots UR5 from its DH parameters, no gripper (tool0 is the flange), "
         "29 collision spheres; skipped self-collision pairs in robots/ur5/ur5.srdf",
-        _urdf("ur5", "ur5.urdf"),
+        _urdf("ur5", "ur5.urdf", srdf="ur5.srdf"),
     ),
 }
 

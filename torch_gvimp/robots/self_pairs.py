@@ -345,11 +345,15 @@ def _from_srdf(robot, path) -> SelfPairs:
 
 
 def self_pairs(robot, srdf=None, **compute_kw) -> SelfPairs:
-    """:class:`SelfPairs` of a robot: from ``srdf`` when given; else from the SRDF beside the robot's
-    sphere file (``robot.sphere_file``, :func:`srdf_path_for`) when that exists; else computed by
+    """:class:`SelfPairs` of a robot: from ``srdf`` when given; else from the robot's own SRDF
+    (``robot.srdf_file``, set for the shipped arms by :func:`torch_gvimp.robots.load`); else from
+    the SRDF beside the robot's sphere file (``robot.sphere_file``, :func:`srdf_path_for`) when that exists; else computed by
     :func:`compute_pairs` (once per robot object and settings, then cached on it)."""
     if srdf is not None:
         return _from_srdf(robot, srdf)
+    shipped = getattr(robot, "srdf_file", None)   # a shipped arm's own SRDF (robots/registry.py)
+    if shipped is not None and not compute_kw:
+        return _from_srdf(robot, shipped)
     sphere_file = getattr(robot, "sphere_file", None)
     if sphere_file is not None and not compute_kw and srdf_path_for(sphere_file).is_file():
         return _from_srdf(robot, srdf_path_for(sphere_file))
