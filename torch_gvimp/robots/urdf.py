@@ -100,6 +100,8 @@ class URDFRobot(Robot):
             is the sphere order of :meth:`sphere_centers`.
         sphere_link_names: (S,) the link of every sphere.
         sphere_link_index: (S,) int64 tensor, the index in ``link_names`` of every sphere's link.
+        sphere_file: the sphere file given (None for fitted spheres or a dict); the skipped
+            self-collision pairs are read from its sibling ``.srdf`` when there is one.
 
     Joints may be revolute, continuous (limits ``±inf``), prismatic or fixed, and may mimic
     another; floating and planar joints raise a ValueError naming the joint.
@@ -210,6 +212,8 @@ class URDFRobot(Robot):
                 "geometry or sphere rows); pass spheres="
             )
         self.spheres: dict[str, np.ndarray] = sphere_set
+        # where the spheres came from: its sibling .srdf holds the skipped self-collision pairs
+        self.sphere_file = None if spheres is None or isinstance(spheres, Mapping) else Path(spheres)
         self.sphere_link_names: list[str] = [k for k, v in sphere_set.items() for _ in range(len(v))]
         self.sphere_link_index = torch.tensor(
             [self.link_names.index(k) for k in self.sphere_link_names], dtype=torch.int64
