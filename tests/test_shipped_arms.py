@@ -21,7 +21,6 @@ import yourdfpy
 
 import torch_gvimp as tg
 from torch_gvimp.robots import URDFRobot, available, load
-from torch_gvimp.robots import spheres as sph
 from torch_gvimp.robots.registry import robots_dir
 
 F64 = torch.float64
