@@ -76,7 +76,13 @@ def test_cli_problem_file_and_plan_with_defaults_agree_on_every_shipped_robot(ro
     robot = tg.robots.load(robot_name)
     d = robot.workspace_dim
     (tmp_path / "box.yaml").write_text(f"obstacles:\n  - box: {{center: {[2.0] * d}, size: {[0.2] * d}}}\n")
-    q0, q1 = [0.1] * robot.dof, [0.3] * robot.dof
+    def inside(frac, fallback):            # a configuration inside the joint limits (any arm)
+        if robot.joint_limits is None:
+            return [fallback] * robot.dof
+        lo, hi = robot.joint_limits
+        return [float(a + frac * (b - a)) if torch.isfinite(a) and torch.isfinite(b) else fallback
+                for a, b in zip(lo, hi)]
+    q0, q1 = inside(0.45, 0.1), inside(0.55, 0.3)
     argv = ["--scene", str(tmp_path / "box.yaml"), "--robot", robot_name,
             "--start", *map(str, q0), "--goal", *map(str, q1)]
     via_cli = _cli_setup(argv)
