@@ -1,0 +1,382 @@
+"""Real-arm benchmark (issue 14): Panda and UR5 in MotionBenchMaker-like scenes, GVI-MP (the
+library defaults), GPMP2 and OMPL RRTConnect, all judged on the arm's meshes.
+
+    python scripts/arm_benchmark.py --robots erd_ur5 erd_panda --problems 50 --seed 100 --out bench_arm
+    python scripts/arm_benchmark.py --fast --robots erd_ur5 --families box      # a few problems, short timeouts
+    python scripts/arm_benchmark.py --load bench_arm/problems.json --methods ompl  # the same problems again
+
+Problems (:mod:`benchmark_scenes`): seven families of boxes and cylinders, each scene and each
+object perturbed in position and yaw by the seed, the start a fixed ready configuration, the goal
+a grasp-like configuration found by IK, 3–10 mm from the scene on the meshes, self-collision free
+and inside the joint limits. They are written to ``<out>/problems.json`` so every planner runs on
+identical problems. The seeds used while tuning must never be those of a reported table.
+
+Judge (:mod:`torch_gvimp.judge`, independent of the planner): yourdfpy kinematics, the URDF's
+collision meshes and python-fcl, the SRDF's skipped pairs. A plan succeeds on "env" when every
+judged state is clear of the scene and inside the joint limits, on "env+self" when in addition no
+checked pair of links touches.
+
+Methods:
+
+- ``gvi``: :func:`torch_gvimp.defaults.plan_with_defaults` (K seeds, its own check, polish,
+  restarts, MAP rescue) on a :class:`~torch_gvimp.Problem` with the robot's library defaults; the
+  plan handed out (``settings["best_index"]``) is judged at its support states and 10
+  GP-interpolated states per segment (the judge's own interpolation).
+- ``gpmp2``: :class:`~torch_gvimp.GPMP2` with its defaults from the same K initial means
+  (:func:`~torch_gvimp.defaults.initial_seeds`, same generator seed); the lowest MAP cost is judged
+  the same way.
+- ``ompl``: RRTConnect (OMPL 2.0) in the joint-limit box, the judge as the state validity checker
+  (env + self + limits), motions checked at OMPL's discrete resolution (``--ompl-step`` rad apart),
+  then OMPL's path simplifier. Success at 1 s and at 5 s is whether a path was found within that
+  planning time (one run of ``--ompl-timeout`` s per problem; the simplification is not counted in
+  the 1 s / 5 s but in the time column). The simplified path is judged as the straight segments
+  OMPL validated, at most ``--ompl-step`` apart.
+
+Time per problem: what a user waits for on a new scene. GVI-MP/GPMP2: scene → SDF grid
+(:func:`scene_to_planner`), the Problem, planning and the planner's own check (the loading of the
+robot and its spheres is done once per robot and not counted). OMPL: planning and simplification.
+
+Path length: Σ ‖Δq‖ in joint space over the judged states.
+
+Smoothness: ∫ ‖q̈‖² dt over the trajectory at the plan's duration T (the GVI defaults'
+``total_time``). GVI-MP/GPMP2: the GP posterior mean, the cubic Hermite curve through the support
+states and their velocities (exact). OMPL: the simplified waypoints timed at the same T by a
+clamped cubic spline (zero velocity at both ends, C²), knots at times proportional to the joint-space
+arc length (:func:`~torch_gvimp.judge.spline_through_waypoints`) — the smoothest natural timing of
+that path, so the comparison favours OMPL if anything. Both are exact integrals of piecewise cubics.
+
+Output: ``<out>/results.json`` (settings, every problem's record per method) and
+``<out>/table.md`` (per robot, family and method: success env / env+self, OMPL's at 1 s and 5 s,
+median and p90 time, median path length and smoothness over the successful plans). Wall times
+depend on what else runs on the machine.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchmark_scenes as bs  # noqa: E402
+
+from torch_gvimp.judge import (Obstacle, gp_interpolate, hermite_smoothness, linear_interpolate,  # noqa: E402
+                               path_length, spline_through_waypoints)
+
+METHODS = ("gvi", "gpmp2", "ompl")
+
+
+# ---------------------------------------------------------------------------------------------
+# scene → planner (the one place the planner's view of a scene is made)
+# ---------------------------------------------------------------------------------------------
+
+def _signed_distance(points: torch.Tensor, o: Obstacle) -> torch.Tensor:
+    """Exact signed distance of points (P, 3) to one box / cylinder / sphere."""
+    R = torch.as_tensor(o.rotation, dtype=points.dtype)
+    p = (points - torch.as_tensor(o.position, dtype=points.dtype)) @ R          # into the obstacle frame
+    if o.kind == "sphere":
+        return p.norm(dim=-1) - o.dims[0]
+    if o.kind == "box":
+        q = p.abs() - torch.as_tensor(o.dims, dtype=points.dtype) / 2
+    else:
+        q = torch.stack([p[:, :2].norm(dim=-1) - o.dims[0], p[:, 2].abs() - o.dims[1] / 2], -1)
+    return q.clamp_min(0).norm(dim=-1) + q.amax(-1).clamp_max(0)
+
+
+def scene_to_planner(obstacles, cell: float = 0.01, pad: float = 0.2, dtype=torch.float32):
+    """The planner's scene: an :class:`~torch_gvimp.SDFGrid` of the exact signed distance to the
+    union of the obstacles (boxes, cylinders, spheres, any pose), sampled at the nodes of a grid
+    of ``cell`` m over the obstacles' bounding box padded by ``pad``.
+
+    Outside the grid the planner reads the nearest boundary node, which never overestimates
+    clearance: every obstacle lies inside the grid's box, and projecting a point onto a convex set
+    holding the obstacles brings it no farther from any of them. (To be switched to the exact
+    primitives of ``sdf/primitives.py`` when that lands; this is the only function to change.)"""
+    import torch_gvimp as tg
+    obs = [o if isinstance(o, Obstacle) else Obstacle.from_dict(o) for o in obstacles]
+    lo = np.min([np.asarray(o.position) - o.bounding_radius for o in obs], 0) - pad
+    hi = np.max([np.asarray(o.position) + o.bounding_radius for o in obs], 0) + pad
+    shape = tuple(int(math.ceil((h - l) / cell)) + 1 for l, h in zip(lo, hi))
+    axes = [torch.arange(s, dtype=torch.float64) * cell + float(l) for s, l in zip(shape, lo)]
+    pts = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    values = torch.cat([torch.stack([_signed_distance(chunk, o) for o in obs]).amin(0)
+                        for chunk in pts.split(1 << 19)]).reshape(shape)      # in chunks: bounded memory
+    return tg.SDFGrid(values.to(dtype), lo, cell)
+
+
+# ---------------------------------------------------------------------------------------------
+# judging and metrics
+# ---------------------------------------------------------------------------------------------
+
+def judge_states(judge, qs) -> dict:
+    v = judge.check_path(qs, distances=False)
+    return {"env": bool(v.env_clear and v.limits_ok), "env_self": bool(v.ok), "env_clear": v.env_clear,
+            "self_clear": v.self_clear, "limit_violation": v.limit_violation, "first_failure": v.first_failure,
+            "judged_states": v.states}
+
+
+def judge_gp_plan(judge, mean: np.ndarray, dt: float, points: int = 10) -> dict:
+    """Verdict, path length and smoothness of a GP plan, mean (N, 2n)."""
+    n = mean.shape[1] // 2
+    dense = gp_interpolate(mean, dt, points)[:, :n]
+    out = judge_states(judge, dense)
+    times = dt * np.arange(len(mean))
+    out.update(path_length=path_length(dense), smoothness=hermite_smoothness(mean[:, :n], mean[:, n:], times))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# planners
+# ---------------------------------------------------------------------------------------------
+
+class PlannerSide:
+    """torch_gvimp's robot for an entry, loaded once, and its library defaults."""
+
+    def __init__(self, entry: bs.RobotEntry, dtype=torch.float32):
+        from torch_gvimp import defaults as tgd
+        self.entry, self.dtype, self.error = entry, dtype, None
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self.robot = entry.planner_robot(entry)
+            names = list(getattr(self.robot, "joint_names", entry.joints))
+            if names != list(entry.joints):
+                raise ValueError(f"planner robot joints {names} differ from the benchmark's {list(entry.joints)}")
+        except Exception as exc:                       # reported in the table, not hidden
+            self.robot, self.error = None, f"{type(exc).__name__}: {exc}"
+        self.total_time = tgd.problem_defaults(self.robot if self.robot is not None else "wam")["total_time"]
+
+    def problem(self, sdf, start, goal):
+        import torch_gvimp as tg
+        from torch_gvimp import defaults as tgd
+        kw = tgd.problem_defaults(self.robot)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return tg.Problem(self.robot, sdf, torch.as_tensor(start, dtype=self.dtype),
+                              torch.as_tensor(goal, dtype=self.dtype), dtype=self.dtype, **kw)
+
+
+def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, cell: float) -> dict:
+    """GVI-MP (library defaults) or GPMP2 (same initial means) on one problem, judged."""
+    import torch_gvimp as tg
+    from torch_gvimp import defaults as tgd
+    t0 = time.perf_counter()
+    sdf = scene_to_planner(prob["obstacles"], cell=cell, dtype=side.dtype)
+    t_scene = time.perf_counter() - t0
+    problem = side.problem(sdf, prob["start"], prob["goal"])
+    gen = torch.Generator().manual_seed(seed)
+    if method == "gvi":
+        res = tgd.plan_with_defaults(problem, generator=gen)
+        best = int(res.settings["best_index"])
+        own = bool(res.settings["passed"])
+    else:
+        K = tgd.default_seeds(side.robot)
+        res = tg.GPMP2(**tgd.gpmp2_defaults(side.robot)).solve(problem, init_mean=tgd.initial_seeds(problem, K, gen))
+        best = int(torch.argmin(res.costs["total"]))
+        own = bool(tgd.own_check(problem, res.mean[best:best + 1])[2][0])
+    wall = time.perf_counter() - t0
+    mean = res.mean[best].detach().to(torch.float64).numpy()
+    out = judge_gp_plan(judge, mean, float(problem.dt))
+    out.update(time_s=wall, scene_s=t_scene, own_check=own, sdf_cells=int(np.prod(sdf.values.shape)))
+    return out
+
+
+def run_ompl(judge, prob: dict, timeout: float, step: float, duration: float) -> dict:
+    """OMPL RRTConnect + path simplifier with the judge as validity checker, one problem."""
+    import ompl.base as ob
+    import ompl.geometric as og
+    n = judge.dof
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    lo = np.where(np.isfinite(judge.lower), judge.lower, -math.pi)
+    hi = np.where(np.isfinite(judge.upper), judge.upper, math.pi)
+    for i in range(n):
+        bounds.setLow(i, float(lo[i]))
+        bounds.setHigh(i, float(hi[i]))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    si = setup.getSpaceInformation()
+
+    class Checker(ob.StateValidityChecker):
+        def isValid(self, state):
+            return bool(judge.is_valid(np.fromiter((state[i] for i in range(n)), float, n)))
+
+    checker = Checker(si)
+    setup.setStateValidityChecker(checker)
+    si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
+    start, goal = space.allocState(), space.allocState()
+    for i in range(n):
+        start[i], goal[i] = float(prob["start"][i]), float(prob["goal"][i])
+    setup.setStartAndGoalStates(start, goal)
+    setup.setPlanner(og.RRTConnect(si))
+    t0 = time.perf_counter()
+    status = setup.solve(float(timeout))
+    t_plan = time.perf_counter() - t0
+    solved = bool(setup.haveExactSolutionPath())
+    out = {"solved": solved, "plan_s": t_plan, "success_1s": solved and t_plan <= 1.0,
+           "success_5s": solved and t_plan <= 5.0, "status": str(status)}
+    if not solved:
+        out.update(time_s=t_plan, env=False, env_self=False)
+        return out
+    t1 = time.perf_counter()
+    setup.simplifySolution(max(1e-3, float(timeout) - t_plan))
+    out["simplify_s"] = time.perf_counter() - t1
+    out["time_s"] = t_plan + out["simplify_s"]
+    path = setup.getSolutionPath()
+    w = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
+    dense = linear_interpolate(w, step)
+    out.update(judge_states(judge, dense))
+    t, qk, vk = spline_through_waypoints(w, duration)
+    out.update(waypoints=len(w), path_length=path_length(w), smoothness=hermite_smoothness(qk, vk, t),
+               path=w.tolist())
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the table
+# ---------------------------------------------------------------------------------------------
+
+def _pct(values, p):
+    v = sorted(values)
+    if not v:
+        return float("nan")
+    k = (len(v) - 1) * p / 100
+    lo, hi = math.floor(k), math.ceil(k)
+    return v[lo] + (v[hi] - v[lo]) * (k - lo)
+
+
+def summarise(records: list) -> dict:
+    ok = [r for r in records if r.get("env_self")]
+    med = lambda xs: statistics.median(xs) if xs else float("nan")  # noqa: E731
+    out = {"problems": len(records), "success_env": sum(bool(r.get("env")) for r in records) / max(len(records), 1),
+           "success_env_self": len(ok) / max(len(records), 1),
+           "time_median_s": med([r["time_s"] for r in records]), "time_p90_s": _pct([r["time_s"] for r in records], 90),
+           "path_length_median": med([r["path_length"] for r in ok]),
+           "smoothness_median": med([r["smoothness"] for r in ok])}
+    if records and "success_1s" in records[0]:
+        out["success_1s"] = sum(r["success_1s"] for r in records) / len(records)
+        out["success_5s"] = sum(r["success_5s"] for r in records) / len(records)
+    return out
+
+
+def markdown(summary: dict, notes: dict) -> str:
+    lines = []
+    for robot, fams in summary.items():
+        lines += [f"### {robot}", ""]
+        if notes.get(robot):
+            lines += [f"Planner robot unavailable: {notes[robot]}", ""]
+        lines += ["| family | method | problems | success env | success env+self | OMPL 1 s / 5 s | time median s | "
+                  "time p90 s | path length (rad) | smoothness ∫‖q̈‖² |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for fam, methods in fams.items():
+            for m, s in methods.items():
+                o = f"{s['success_1s']:.0%} / {s['success_5s']:.0%}" if "success_1s" in s else ""
+                lines.append(f"| {fam} | {m} | {s['problems']} | {s['success_env']:.0%} | {s['success_env_self']:.0%} | "
+                             f"{o} | {s['time_median_s']:.2f} | {s['time_p90_s']:.2f} | "
+                             f"{s['path_length_median']:.2f} | {s['smoothness_median']:.3g} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def run(args, log=print) -> dict:
+    if args.load:
+        problems = json.loads(Path(args.load).read_text())["problems"]
+        problems = [p for p in problems if p["robot"] in args.robots and p["family"] in args.families]
+    else:
+        problems = []
+        for robot in args.robots:
+            for fam in args.families:
+                t0 = time.perf_counter()
+                ps = bs.generate(robot, fam, args.problems, args.seed, log=log)
+                log(f"generated {len(ps)} {robot}/{fam} problems in {time.perf_counter() - t0:.1f} s")
+                problems += ps
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not args.load:
+        (out_dir / "problems.json").write_text(json.dumps({"format_version": bs.FORMAT_VERSION, "seed": args.seed,
+                                                           "problems": problems}))
+    if "ompl" in args.methods:
+        import ompl.util as ou
+        ou.setLogLevel(ou.LOG_WARN)
+        ou.RNG.setSeed(args.seed + 1)                 # once per process (OMPL's rule)
+    records, notes, summary = [], {}, {}
+    for robot in args.robots:
+        entry = bs.ROBOTS[robot]
+        judge = bs.make_judge(entry)
+        side = PlannerSide(entry) if {"gvi", "gpmp2"} & set(args.methods) else None
+        if side is not None and side.error:
+            notes[robot] = side.error
+            log(f"{robot}: planner robot unavailable ({side.error}); GVI-MP and GPMP2 skipped")
+        duration = side.total_time if side is not None else 4.0
+        for prob in [p for p in problems if p["robot"] == robot]:
+            judge.set_scene(prob["obstacles"])
+            for m in args.methods:
+                if m in ("gvi", "gpmp2"):
+                    if side.robot is None:
+                        continue
+                    r = run_gp_method(m, side, judge, prob, args.seed + prob["index"], args.cell)
+                else:
+                    r = run_ompl(judge, prob, args.ompl_timeout, args.ompl_step, duration)
+                r.update(robot=robot, family=prob["family"], index=prob["index"], method=m)
+                records.append(r)
+                log(f"{robot}/{prob['family']}#{prob['index']} {m}: env={r.get('env')} env+self={r.get('env_self')} "
+                    f"time={r['time_s']:.2f}s")
+    for robot in args.robots:
+        summary[robot] = {}
+        for fam in args.families:
+            per = {}
+            for m in args.methods:
+                rs = [r for r in records if r["robot"] == robot and r["family"] == fam and r["method"] == m]
+                if rs:
+                    per[m] = summarise(rs)
+            if per:
+                summary[robot][fam] = per
+    table = markdown(summary, notes)
+    settings = {k: v for k, v in vars(args).items()}
+    (out_dir / "results.json").write_text(json.dumps({"settings": settings, "summary": summary, "notes": notes,
+                                                      "records": records}, default=float))
+    (out_dir / "table.md").write_text(table)
+    log(table)
+    return {"summary": summary, "records": records, "problems": problems, "notes": notes}
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--robots", nargs="+", default=list(bs.ROBOTS), choices=list(bs.ROBOTS))
+    p.add_argument("--families", nargs="+", default=list(bs.FAMILIES), choices=list(bs.FAMILIES))
+    p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+    p.add_argument("--problems", type=int, default=50, help="problems per robot and family")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--load", default=None, help="problems.json of an earlier run (instead of generating)")
+    p.add_argument("--out", default="arm_benchmark_out")
+    p.add_argument("--cell", type=float, default=0.01, help="SDF grid cell of the planner's scene (m)")
+    p.add_argument("--ompl-timeout", type=float, default=5.0)
+    p.add_argument("--ompl-step", type=float, default=0.02, help="OMPL motion-check resolution (rad)")
+    p.add_argument("--fast", action="store_true",
+                   help="at most 2 problems per family, OMPL 1 s, SDF cells of 2 cm (for the test suite)")
+    p.add_argument("--threads", type=int, default=None)
+    return p
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    if args.fast:
+        args.problems = min(args.problems, 2)
+        args.ompl_timeout = min(args.ompl_timeout, 1.0)
+        args.cell = max(args.cell, 0.02)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    run(args)
+
+
+if __name__ == "__main__":
+    main()
+    sys.stdout.flush()
+    os._exit(0)        # skip nanobind's leak report of OMPL's Python bindings at exit
