@@ -114,10 +114,26 @@ def _origin(element) -> np.ndarray:
     return np.eye(4) if element is None or element.origin is None else np.asarray(element.origin, dtype=np.float64)
 
 
+def _bvh(vertices, faces) -> fcl.BVHModel:
+    model = fcl.BVHModel()
+    model.beginModel(len(vertices), len(faces))
+    model.addSubModel(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int32))
+    model.endModel()
+    return model
+
+
+def _box_geometry(size) -> fcl.BVHModel:
+    """A box as a 12-triangle BVH model. fcl's primitive box–box distance (GJK) is not exact: two
+    0.2 m cubes, one turned by 45°, came out 8.9 mm too far apart, more than the 3–10 mm a grasp
+    leaves; distances involving a triangle mesh are exact (tests/test_judge.py)."""
+    m = trimesh.creation.box(extents=[float(s) for s in size])
+    return _bvh(m.vertices, m.faces)
+
+
 def _fcl_geometry(geometry, urdf_dir: Path, mesh_dir: Path | None, cache: dict):
     """fcl geometry of one URDF ``<geometry>`` (box / cylinder / sphere / mesh), or None."""
     if geometry.box is not None:
-        return fcl.Box(*[float(s) for s in geometry.box.size])
+        return _box_geometry(geometry.box.size)
     if geometry.cylinder is not None:
         return fcl.Cylinder(float(geometry.cylinder.radius), float(geometry.cylinder.length))
     if geometry.sphere is not None:
@@ -129,12 +145,7 @@ def _fcl_geometry(geometry, urdf_dir: Path, mesh_dir: Path | None, cache: dict):
         key = (path, scale)
         if key not in cache:
             mesh = trimesh.load(path, force="mesh")
-            verts = np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(scale)
-            model = fcl.BVHModel()
-            model.beginModel(len(verts), len(mesh.faces))
-            model.addSubModel(verts, np.asarray(mesh.faces, dtype=np.int32))
-            model.endModel()
-            cache[key] = model
+            cache[key] = _bvh(np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(scale), mesh.faces)
         return cache[key]
     return None
 
@@ -144,9 +155,9 @@ def _transform(T: np.ndarray) -> fcl.Transform:
 
 
 def obstacle_geometry(o: Obstacle):
-    """fcl geometry of a scene obstacle."""
+    """fcl geometry of a scene obstacle (a box as a triangle mesh, see :func:`_box_geometry`)."""
     if o.kind == "box":
-        return fcl.Box(*o.dims)
+        return _box_geometry(o.dims)
     if o.kind == "cylinder":
         return fcl.Cylinder(o.dims[0], o.dims[1])
     return fcl.Sphere(o.dims[0])
