@@ -1,0 +1,115 @@
+"""The arm benchmark's generator (scripts/benchmark_scenes.py) and its fast mode end to end
+(scripts/arm_benchmark.py), checked with a fresh mesh judge."""
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fcl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import benchmark_scenes as bs  # noqa: E402
+
+from torch_gvimp.judge import MeshJudge  # noqa: E402
+
+if not bs.example_robot_data().is_dir():
+    pytest.skip("example-robot-data is not installed", allow_module_level=True)
+
+
+@pytest.fixture(scope="module")
+def problems():
+    """One problem per family for each robot, seed 7."""
+    return [p for robot in bs.ROBOTS for fam in bs.FAMILIES for p in bs.generate(robot, fam, 1, seed=7)]
+
+
+def test_same_seed_same_problems():
+    a = bs.generate("erd_ur5", "bookshelf_small", 2, seed=3)
+    b = bs.generate("erd_ur5", "bookshelf_small", 2, seed=3)
+    assert json.dumps(a) == json.dumps(b)
+    c = bs.generate("erd_ur5", "bookshelf_small", 1, seed=4)
+    assert c[0]["obstacles"] != a[0]["obstacles"]
+    # a problem does not depend on how many were drawn before it
+    assert json.dumps(bs.generate("erd_ur5", "bookshelf_small", 1, seed=3)[0]) == json.dumps(a[0])
+
+
+def test_every_family_has_problems_for_every_robot(problems):
+    got = {(p["robot"], p["family"]) for p in problems}
+    assert got == {(r, f) for r in bs.ROBOTS for f in bs.FAMILIES}
+
+
+def test_starts_and_goals_are_clear_on_meshes_and_hands_in_their_target(problems):
+    judges = {}
+    for p in problems:
+        e = bs.ROBOTS[p["robot"]]
+        if p["robot"] not in judges:               # a fresh judge, not the generator's
+            judges[p["robot"]] = MeshJudge(e.urdf(), joint_names=list(e.joints), locked=e.locked, srdf=e.srdf())
+        judge = judges[p["robot"]]
+        judge.set_scene(p["obstacles"])
+        start, goal = judge.check(np.array(p["start"])), judge.check(np.array(p["goal"]))
+        where = f"{p['robot']}/{p['family']}#{p['index']}"
+        assert start.ok, f"{where}: start {start}"
+        assert goal.ok, f"{where}: goal {goal}"
+        assert bs.GOAL_CLEARANCE[0] <= goal.min_env_distance <= bs.GOAL_CLEARANCE[1], f"{where}: goal {goal}"
+        T = judge.link_pose(np.array(p["goal"]), e.tcp_link)
+        tool = T[:3, 3] + T[:3, 2] * e.tcp_offset
+        assert bs.in_region(tool, p["target_region"]), f"{where}: tool point {tool} outside the target region"
+        # the approach axis points along the approach (a grasp, not a brush past)
+        assert T[:3, 2] @ np.array(p["approach"]) > 0.99, where
+        assert p["obstacles"][p["target"]]["name"] == "target"
+
+
+def test_scene_to_planner_grid_matches_the_judge(problems):
+    """The planner's grid (exact node values) agrees with fcl's distance from a small probe sphere."""
+    import fcl
+    import arm_benchmark as ab
+    import torch
+    from torch_gvimp.judge.mesh_judge import obstacle_geometry
+    from torch_gvimp.judge import Obstacle
+    p = next(q for q in problems if q["family"] == "cage")
+    obs = [Obstacle.from_dict(o) for o in p["obstacles"]]
+    sdf = ab.scene_to_planner(obs, cell=0.02, dtype=torch.float64)
+    rng = np.random.default_rng(0)
+    lo = sdf.origin.numpy()
+    nodes = rng.integers(0, np.array(sdf.shape), size=(40, 3))
+    pts = lo + nodes * sdf.cell_size
+    got = sdf(torch.as_tensor(pts)).numpy()
+    r, checked = 1e-4, 0
+    probe = fcl.CollisionObject(fcl.Sphere(r), fcl.Transform())
+    for x, g in zip(pts, got):
+        probe.setTransform(fcl.Transform(np.eye(3), x))
+        d = min(fcl.distance(probe, fcl.CollisionObject(obstacle_geometry(o), fcl.Transform(o.rotation, np.asarray(o.position))),
+                             fcl.DistanceRequest(), fcl.DistanceResult()) for o in obs)
+        if d > 0:                                  # outside every obstacle fcl's distance is the sdf
+            assert g == pytest.approx(d + r, abs=1e-6)
+            checked += 1
+    assert checked > 20
+
+
+@pytest.mark.slow
+def test_fast_mode_runs_end_to_end(tmp_path):
+    import arm_benchmark as ab
+    out = tmp_path / "run"
+    ab.main(["--fast", "--robots", "erd_ur5", "--families", "box", "--problems", "1", "--seed", "11",
+             "--out", str(out)])
+    res = json.loads((out / "results.json").read_text())
+    recs = {r["method"]: r for r in res["records"]}
+    assert set(recs) == {"gvi", "gpmp2", "ompl"}
+    for m, r in recs.items():
+        assert r["robot"] == "erd_ur5" and r["family"] == "box" and r["time_s"] > 0
+        if r.get("env_self"):
+            assert r["env"] and r["smoothness"] > 0 and r["path_length"] > 0
+    # OMPL validates its motions with the judge: a path it hands out passes the judge
+    if recs["ompl"]["solved"]:
+        assert recs["ompl"]["env_self"], recs["ompl"]
+    problems = json.loads((out / "problems.json").read_text())["problems"]
+    assert len(problems) == 1
+    # the table has a row per method
+    table = (out / "table.md").read_text()
+    for m in ("gvi", "gpmp2", "ompl"):
+        assert f"| box | {m} |" in table
+    # the saved problems run again as they are
+    again = tmp_path / "again"
+    ab.main(["--fast", "--load", str(out / "problems.json"), "--robots", "erd_ur5", "--families", "box",
+             "--methods", "ompl", "--out", str(again)])
+    assert json.loads((again / "results.json").read_text())["records"][0]["index"] == problems[0]["index"]
