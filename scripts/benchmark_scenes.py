@@ -113,10 +113,28 @@ ROBOTS = {
     "erd_ur5": RobotEntry("erd_ur5", _erd("ur_description/urdf/ur5_gripper.urdf"),
                           _erd("ur_description/srdf/ur5_gripper.srdf"), _UR5_JOINTS, {}, _UR5_READY, "tool0", 0.06,
                           _urdf_robot(_erd("ur_description/urdf/ur5_gripper.urdf"))),
-    # the shipped arms (branch arms, issue 13.5): add when robots/panda and robots/ur5 are on main, e.g.
-    # "panda": RobotEntry("panda", <its urdf>, <its srdf>, _PANDA_JOINTS, {...}, _PANDA_READY,
-    #                     "panda_hand_tcp", 0.0, _shipped("panda")),
 }
+# The shipped arms (issue 13.5), when the registry has them: planned with tg.robots.load(name),
+# judged and solved for IK on example-robot-data's URDF of the same arm (the same kinematics, the
+# real meshes). The shipped ur5 is the bare arm: ur5_robot.urdf, the tool point at tool0.
+_SHIPPED = {
+    "panda": RobotEntry("panda", _erd("panda_description/urdf/panda.urdf"), _erd("panda_description/srdf/panda.srdf"),
+                        _PANDA_JOINTS, {"panda_finger_joint1": 0.04}, _PANDA_READY, "panda_hand_tcp", 0.0,
+                        _shipped("panda")),
+    "ur5": RobotEntry("ur5", _erd("ur_description/urdf/ur5_robot.urdf"), _erd("ur_description/srdf/ur5.srdf"),
+                      _UR5_JOINTS, {}, _UR5_READY, "tool0", 0.0, _shipped("ur5")),
+}
+
+
+def _registry_names() -> set:
+    try:
+        from torch_gvimp.robots import available
+        return set(available())
+    except Exception:                  # an older registry without available(): no shipped arms
+        return set()
+
+
+ROBOTS.update({k: v for k, v in _SHIPPED.items() if k in _registry_names()})
 
 
 def make_judge(entry: RobotEntry, obstacles=()) -> MeshJudge:
