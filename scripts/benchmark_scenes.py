@@ -270,6 +270,9 @@ def _box(rng):
 
 
 def _cage(rng):
+    """A cage of bars (radius 8 mm) on a table: posts at the corners, bars along the back and the
+    sides, rails at the top and at half height on the back and the sides, a roof plate; the front
+    is open between the posts below the top rail."""
     top = 0.05
     obs = _table((0.65, 0.0), top, (0.5, 0.7))
     cx, cy, w, d, h, r = 0.62, 0.0, 0.36, 0.30, 0.32, 0.008
@@ -283,17 +286,14 @@ def _cage(rng):
     for x in np.linspace(x0, x1, 4)[1:-1]:
         for y in (y0, y1):
             obs.append(cylinder(r, h, (x, y, zc), name="cage_bar"))    # side bars
-    along_y = quat_from_yaw(0.0)
-    ry = (math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4))   # cylinder axis along y
-    rx = (0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4))   # cylinder axis along x
+    along_y = (math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4))   # the cylinder's axis turned onto y
+    along_x = (0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4))   # ... onto x
+    obs.append(cylinder(r, w, (x0, cy, top + h), along_y, name="cage_rail"))      # front: the top rail only
     for z in (top + h, top + 0.5 * h):
-        for x in (x0, x1):
-            obs.append(cylinder(r, w, (x, cy, z), ry if z == top + h else ry, name="cage_rail"))
+        obs.append(cylinder(r, w, (x1, cy, z), along_y, name="cage_rail"))
         for y in (y0, y1):
-            obs.append(cylinder(r, d, (cx, y, z), rx, name="cage_rail"))
-    obs = [o for o in obs if not (o.name == "cage_rail" and abs(o.position[0] - x0) < 1e-9 and o.position[2] < top + h)]
+            obs.append(cylinder(r, d, (cx, y, z), along_x, name="cage_rail"))
     obs.append(box((d, w, 0.01), (cx, cy, top + h + 0.005), name="cage_roof"))
-    del along_y
     x, y = _jitter(rng, cx - 0.02, cy)
     obs.append(_object(rng, x, y, top, name="target"))
     return obs, len(obs) - 1, None, (cx, cy, zc)
@@ -407,7 +407,7 @@ def surface_offset(obstacle: Obstacle, approach) -> float:
     along a horizontal or vertical approach; cylinders: the radius, or half the length from above)."""
     a = np.asarray(approach) / np.linalg.norm(approach)
     if obstacle.kind == "cylinder":
-        return obstacle.dims[1] / 2 * abs(a[2]) / max(abs(a[2]), 1e-9) if abs(a[2]) > 0.9 else obstacle.dims[0]
+        return obstacle.dims[1] / 2 if abs(a[2]) > 0.9 else obstacle.dims[0]
     if obstacle.kind == "sphere":
         return obstacle.dims[0]
     local = obstacle.rotation.T @ a
