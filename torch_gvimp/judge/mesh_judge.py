@@ -381,6 +381,8 @@ class MeshJudge:
             if not v.ok and first < 0:
                 first = t
         lim = viol <= self.limit_tol
+        if not distances:            # minima of what was measured: contact depths only
+            d_env, d_self = (d if d <= 0 else math.nan for d in (d_env, d_self))
         return PathVerdict(env, slf, lim, env and slf and lim, float(d_env), float(d_self), viol, first, len(qs))
 
     # -----------------------------------------------------------------------------------------
