@@ -45,7 +45,8 @@ clamped cubic spline (zero velocity at both ends, C²), knots at times proportio
 arc length (:func:`~torch_gvimp.judge.spline_through_waypoints`) — the smoothest natural timing of
 that path, so the comparison favours OMPL if anything. Both are exact integrals of piecewise cubics.
 
-Output: ``<out>/results.json`` (settings, every problem's record per method) and
+Output: ``<out>/results.json`` (settings, every problem's record per method, with the plan judged:
+GVI-MP/GPMP2 ``mean`` (N, 2n) and ``dt``, OMPL ``path`` (waypoints)) and
 ``<out>/table.md`` (per robot, family and method: success env / env+self, OMPL's at 1 s and 5 s,
 median and p90 time, median path length and smoothness over the successful plans). Wall times
 depend on what else runs on the machine.
@@ -185,7 +186,8 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
     wall = time.perf_counter() - t0
     mean = res.mean[best].detach().to(torch.float64).numpy()
     out = judge_gp_plan(judge, mean, float(problem.dt))
-    out.update(time_s=wall, scene_s=t_scene, own_check=own, sdf_cells=int(np.prod(sdf.values.shape)))
+    out.update(time_s=wall, scene_s=t_scene, own_check=own, sdf_cells=int(np.prod(sdf.shape)), dt=float(problem.dt),
+               mean=mean.tolist())
     return out
 
 
