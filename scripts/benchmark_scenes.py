@@ -121,7 +121,9 @@ _SHIPPED = {
     "panda": RobotEntry("panda", _erd("panda_description/urdf/panda.urdf"), _erd("panda_description/srdf/panda.srdf"),
                         _PANDA_JOINTS, {"panda_finger_joint1": 0.04}, _PANDA_READY, "panda_hand_tcp", 0.0,
                         _shipped("panda")),
-    "ur5": RobotEntry("ur5", _erd("ur_description/urdf/ur5_robot.urdf"), _erd("ur_description/srdf/ur5.srdf"),
+    # example-robot-data's ur5.srdf leaves ee_link's box against the wrist links enabled, and they
+    # always touch: the judge computes the skipped pairs itself (MeshJudge.compute_skipped_pairs)
+    "ur5": RobotEntry("ur5", _erd("ur_description/urdf/ur5_robot.urdf"), None,
                       _UR5_JOINTS, {}, _UR5_READY, "tool0", 0.0, _shipped("ur5")),
 }
 
