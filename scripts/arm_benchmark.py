@@ -28,8 +28,9 @@ Methods:
 - ``ompl``: RRTConnect (OMPL 2.0) in the joint-limit box, the judge as the state validity checker
   (env + self + limits), motions checked at OMPL's discrete resolution (``--ompl-step`` rad apart),
   then OMPL's path simplifier. Success at 1 s and at 5 s is whether a path was found within that
-  planning time (one run of ``--ompl-timeout`` s per problem; the simplification is not counted in
-  the 1 s / 5 s but in the time column). The simplified path is judged as the straight segments
+  planning time on OMPL's clock (one run of ``--ompl-timeout`` s per problem, "–" for a budget
+  longer than the run's; the simplification is not counted in the 1 s / 5 s but in the time
+  column). The simplified path is judged as the straight segments
   OMPL validated, at most ``--ompl-step`` apart.
 
 Time per problem: what a user waits for on a new scene. GVI-MP/GPMP2: scene → SDF grid
@@ -223,8 +224,11 @@ def run_ompl(judge, prob: dict, timeout: float, step: float, duration: float) ->
     status = setup.solve(float(timeout))
     t_plan = time.perf_counter() - t0
     solved = bool(setup.haveExactSolutionPath())
-    out = {"solved": solved, "plan_s": t_plan, "success_1s": solved and t_plan <= 1.0,
-           "success_5s": solved and t_plan <= 5.0, "status": str(status)}
+    t_ompl = float(setup.getLastPlanComputationTime())       # OMPL's own clock, the one its timeout uses
+    # success within a budget is known only for budgets up to the one the run had
+    within = lambda b: (solved and t_ompl <= b) if b <= timeout + 1e-9 else None  # noqa: E731
+    out = {"solved": solved, "plan_s": t_plan, "ompl_plan_s": t_ompl, "success_1s": within(1.0),
+           "success_5s": within(5.0), "status": str(status)}
     if not solved:
         out.update(time_s=t_plan, env=False, env_self=False)
         return out
@@ -263,9 +267,10 @@ def summarise(records: list) -> dict:
            "time_median_s": med([r["time_s"] for r in records]), "time_p90_s": _pct([r["time_s"] for r in records], 90),
            "path_length_median": med([r["path_length"] for r in ok]),
            "smoothness_median": med([r["smoothness"] for r in ok])}
-    if records and "success_1s" in records[0]:
-        out["success_1s"] = sum(r["success_1s"] for r in records) / len(records)
-        out["success_5s"] = sum(r["success_5s"] for r in records) / len(records)
+    for key in ("success_1s", "success_5s"):
+        known = [r[key] for r in records if r.get(key) is not None]
+        if records and key in records[0]:
+            out[key] = sum(known) / len(known) if known else None
     return out
 
 
@@ -279,7 +284,8 @@ def markdown(summary: dict, notes: dict) -> str:
                   "time p90 s | path length (rad) | smoothness ∫‖q̈‖² |", "|---|---|---|---|---|---|---|---|---|---|"]
         for fam, methods in fams.items():
             for m, s in methods.items():
-                o = f"{s['success_1s']:.0%} / {s['success_5s']:.0%}" if "success_1s" in s else ""
+                o = " / ".join("–" if s[k] is None else f"{s[k]:.0%}" for k in ("success_1s", "success_5s")) \
+                    if "success_1s" in s else ""
                 lines.append(f"| {fam} | {m} | {s['problems']} | {s['success_env']:.0%} | {s['success_env_self']:.0%} | "
                              f"{o} | {s['time_median_s']:.2f} | {s['time_p90_s']:.2f} | "
                              f"{s['path_length_median']:.2f} | {s['smoothness_median']:.3g} |")
@@ -340,7 +346,10 @@ def run(args, log=print) -> dict:
                     per[m] = summarise(rs)
             if per:
                 summary[robot][fam] = per
-    table = markdown(summary, notes)
+    table = (f"GVI-MP and GPMP2 see the scene as an SDF grid of {args.cell * 100:g} cm cells holding the exact "
+             "distances at its nodes (scene_to_planner; the time includes building it). OMPL's validity "
+             "checker is the mesh judge. Smoothness: GP mean / OMPL's path timed by a clamped spline, at "
+             f"the same duration. Seed {args.seed}.\n\n" + markdown(summary, notes))
     settings = {k: v for k, v in vars(args).items()}
     (out_dir / "results.json").write_text(json.dumps({"settings": settings, "summary": summary, "notes": notes,
                                                       "records": records}, default=float))
