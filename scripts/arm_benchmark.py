@@ -166,6 +166,24 @@ class PlannerSide:
                               torch.as_tensor(goal, dtype=self.dtype), dtype=self.dtype, **kw)
 
 
+def _handed_out(res) -> tuple[int, bool]:
+    """(row handed out, passed the own check) of plan_with_defaults' result (a ``report`` on
+    newer versions, ``settings`` on older ones)."""
+    rep = getattr(res, "report", None)
+    if rep is not None:
+        return int(rep.best_index), bool(rep.passed)
+    return int(res.settings["best_index"]), bool(res.settings["passed"])
+
+
+def _initial_means(problem, K: int, gen):
+    """The K initial means plan_with_defaults starts from (for GPMP2, the same generator seed)."""
+    from torch_gvimp import defaults as tgd
+    if hasattr(tgd, "initial_seeds"):
+        return tgd.initial_seeds(problem, K, gen)
+    import torch_gvimp.seeds as tgs
+    return tgs.for_strategy(problem, K, gen, tgd.strategy_defaults(problem.robot))
+
+
 def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, cell: float) -> dict:
     """GVI-MP (library defaults) or GPMP2 (same initial means) on one problem, judged."""
     import torch_gvimp as tg
@@ -177,13 +195,14 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
     gen = torch.Generator().manual_seed(seed)
     if method == "gvi":
         res = tgd.plan_with_defaults(problem, generator=gen)
-        best = int(res.settings["best_index"])
-        own = bool(res.settings["passed"])
+        best, own = _handed_out(res)
     else:
         K = tgd.default_seeds(side.robot)
-        res = tg.GPMP2(**tgd.gpmp2_defaults(side.robot)).solve(problem, init_mean=tgd.initial_seeds(problem, K, gen))
+        kw = tgd.gpmp2_defaults(side.robot) if hasattr(tgd, "gpmp2_defaults") else {}
+        res = tg.GPMP2(**kw).solve(problem, init_mean=_initial_means(problem, K, gen))
         best = int(torch.argmin(res.costs["total"]))
-        own = bool(tgd.own_check(problem, res.mean[best:best + 1])[2][0])
+        check = tgd.own_check(problem, res.mean[best:best + 1])
+        own = bool((check.passed if hasattr(check, "passed") else check[2])[0])
     wall = time.perf_counter() - t0
     mean = res.mean[best].detach().to(torch.float64).numpy()
     out = judge_gp_plan(judge, mean, float(problem.dt))
