@@ -86,9 +86,15 @@ def _erd(rel):
 
 
 def _urdf_robot(entry_urdf, **kw):
+    """A builder of ``tg.URDFRobot(urdf, **kw)`` with the entry's locked joints (on versions whose
+    URDFRobot takes ``locked_joints``; older ones fail on the Panda's mimic finger, reported)."""
     def build(entry):
+        import inspect
         import torch_gvimp as tg
-        return tg.URDFRobot(entry_urdf(), **kw)
+        extra = {}
+        if entry.locked and "locked_joints" in inspect.signature(tg.URDFRobot).parameters:
+            extra["locked_joints"] = dict(entry.locked)
+        return tg.URDFRobot(entry_urdf(), **kw, **extra)
     return build
 
 
