@@ -115,7 +115,7 @@ ROBOTS = {
     "erd_panda": RobotEntry("erd_panda", _erd("panda_description/urdf/panda.urdf"),
                             _erd("panda_description/srdf/panda.srdf"), _PANDA_JOINTS,
                             {"panda_finger_joint1": 0.04}, _PANDA_READY, "panda_hand_tcp", 0.0,
-                            _urdf_robot(_erd("panda_description/urdf/panda.urdf"))),
+                            _urdf_robot(_erd("panda_description/urdf/panda.urdf"), end_link="panda_link8")),
     "erd_ur5": RobotEntry("erd_ur5", _erd("ur_description/urdf/ur5_gripper.urdf"),
                           _erd("ur_description/srdf/ur5_gripper.srdf"), _UR5_JOINTS, {}, _UR5_READY, "tool0", 0.06,
                           _urdf_robot(_erd("ur_description/urdf/ur5_gripper.urdf"))),
