@@ -93,8 +93,21 @@ def _signed_distance(points: torch.Tensor, o: Obstacle) -> torch.Tensor:
     return q.clamp_min(0).norm(dim=-1) + q.amax(-1).clamp_max(0)
 
 
-def scene_to_planner(obstacles, cell: float = 0.01, pad: float = 0.2, dtype=torch.float32):
-    """The planner's scene: an :class:`~torch_gvimp.SDFGrid` of the exact signed distance to the
+def primitives_available() -> bool:
+    """Whether this torch_gvimp has exact primitive distances (``torch_gvimp.sdf.primitives``)."""
+    try:
+        from torch_gvimp.sdf import primitives  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+def scene_to_planner(obstacles, cell: float = 0.01, pad: float = 0.2, dtype=torch.float32, model: str = "grid"):
+    """The planner's view of a scene (the one place it is made).
+
+    ``model="primitives"``: a :class:`torch_gvimp.sdf.primitives.PrimitiveSDF` of the obstacles
+    (exact distances evaluated at the sphere centres, no grid; needs a torch_gvimp that has it).
+    ``model="grid"``: an :class:`~torch_gvimp.SDFGrid` of the exact signed distance to the
     union of the obstacles (boxes, cylinders, spheres, any pose), sampled at the nodes of a grid
     of ``cell`` m over the obstacles' bounding box padded by ``pad``.
 
@@ -104,6 +117,15 @@ def scene_to_planner(obstacles, cell: float = 0.01, pad: float = 0.2, dtype=torc
     primitives of ``sdf/primitives.py`` when that lands; this is the only function to change.)"""
     import torch_gvimp as tg
     obs = [o if isinstance(o, Obstacle) else Obstacle.from_dict(o) for o in obstacles]
+    if model == "primitives":
+        from torch_gvimp.sdf import primitives as P
+        make = {"box": lambda o: P.Box(size=o.dims, position=o.position, rotation=o.rotation.tolist()),
+                "cylinder": lambda o: P.Cylinder(radius=o.dims[0], length=o.dims[1], position=o.position,
+                                                 rotation=o.rotation.tolist()),
+                "sphere": lambda o: P.Sphere(radius=o.dims[0], position=o.position)}
+        return P.PrimitiveSDF([make[o.kind](o) for o in obs])
+    if model != "grid":
+        raise ValueError(f"scene model must be 'grid' or 'primitives', got {model!r}")
     lo = np.min([np.asarray(o.position) - o.bounding_radius for o in obs], 0) - pad
     hi = np.max([np.asarray(o.position) + o.bounding_radius for o in obs], 0) + pad
     shape = tuple(int(math.ceil((h - l) / cell)) + 1 for l, h in zip(lo, hi))
@@ -184,12 +206,13 @@ def _initial_means(problem, K: int, gen):
     return tgs.for_strategy(problem, K, gen, tgd.strategy_defaults(problem.robot))
 
 
-def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, cell: float) -> dict:
+def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, cell: float,
+                  model: str = "grid") -> dict:
     """GVI-MP (library defaults) or GPMP2 (same initial means) on one problem, judged."""
     import torch_gvimp as tg
     from torch_gvimp import defaults as tgd
     t0 = time.perf_counter()
-    sdf = scene_to_planner(prob["obstacles"], cell=cell, dtype=side.dtype)
+    sdf = scene_to_planner(prob["obstacles"], cell=cell, dtype=side.dtype, model=model)
     t_scene = time.perf_counter() - t0
     problem = side.problem(sdf, prob["start"], prob["goal"])
     gen = torch.Generator().manual_seed(seed)
@@ -206,7 +229,8 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
     wall = time.perf_counter() - t0
     mean = res.mean[best].detach().to(torch.float64).numpy()
     out = judge_gp_plan(judge, mean, float(problem.dt))
-    out.update(time_s=wall, scene_s=t_scene, own_check=own, sdf_cells=int(np.prod(sdf.shape)), dt=float(problem.dt),
+    out.update(time_s=wall, scene_s=t_scene, own_check=own, scene_model=model,
+               sdf_cells=int(np.prod(sdf.shape)) if model == "grid" else 0, dt=float(problem.dt),
                mean=mean.tolist())
     return out
 
@@ -313,6 +337,8 @@ def markdown(summary: dict, notes: dict) -> str:
 
 
 def run(args, log=print) -> dict:
+    if getattr(args, "scene_model", None) is None:
+        args.scene_model = "primitives" if primitives_available() else "grid"
     if args.load:
         problems = json.loads(Path(args.load).read_text())["problems"]
         problems = [p for p in problems if p["robot"] in args.robots and p["family"] in args.families]
@@ -348,7 +374,7 @@ def run(args, log=print) -> dict:
                 if m in ("gvi", "gpmp2"):
                     if side.robot is None:
                         continue
-                    r = run_gp_method(m, side, judge, prob, args.seed + prob["index"], args.cell)
+                    r = run_gp_method(m, side, judge, prob, args.seed + prob["index"], args.cell, args.scene_model)
                 else:
                     r = run_ompl(judge, prob, args.ompl_timeout, args.ompl_step, duration)
                 r.update(robot=robot, family=prob["family"], index=prob["index"], method=m)
@@ -365,8 +391,9 @@ def run(args, log=print) -> dict:
                     per[m] = summarise(rs)
             if per:
                 summary[robot][fam] = per
-    table = (f"GVI-MP and GPMP2 see the scene as an SDF grid of {args.cell * 100:g} cm cells holding the exact "
-             "distances at its nodes (scene_to_planner; the time includes building it). OMPL's validity "
+    seen = (f"an SDF grid of {args.cell * 100:g} cm cells holding the exact distances at its nodes"
+            if args.scene_model == "grid" else "exact primitive distances (PrimitiveSDF, no grid)")
+    table = (f"GVI-MP and GPMP2 see the scene as {seen} (scene_to_planner; the time includes building it). OMPL's validity "
              "checker is the mesh judge. Smoothness: GP mean / OMPL's path timed by a clamped spline, at "
              f"the same duration. Seed {args.seed}.\n\n" + markdown(summary, notes))
     settings = {k: v for k, v in vars(args).items()}
@@ -387,6 +414,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--load", default=None, help="problems.json of an earlier run (instead of generating)")
     p.add_argument("--out", default="arm_benchmark_out")
     p.add_argument("--cell", type=float, default=0.01, help="SDF grid cell of the planner's scene (m)")
+    p.add_argument("--scene-model", choices=("grid", "primitives"), default=None,
+                   help="the planner's scene: exact primitives where this torch_gvimp has them (default), else a grid")
     p.add_argument("--ompl-timeout", type=float, default=5.0)
     p.add_argument("--ompl-step", type=float, default=0.02, help="OMPL motion-check resolution (rad)")
     p.add_argument("--fast", action="store_true",
