@@ -212,3 +212,11 @@ def test_wam_shelf_rrt_seed_then_gvi_gives_a_clear_plan(wam_shelf):
     best = r.mean[r.settings["best_index"]][None]
     assert r.settings["passed"]
     assert float(exact(best)[0]) >= 0
+
+
+@pytest.mark.parametrize("name", ["torch_gvimp.seeding.rrt", "torch_gvimp.seeding.means"])
+def test_docstring_examples(name):
+    import doctest
+    import importlib
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0 and result.attempted > 0

@@ -144,7 +144,10 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         time_budget: seconds for all searches together (checked between rounds of a search).
         **settings: overrides of :func:`seed_settings` (``resolution``, ``step``, ``margin``,
             ``fallback_margin``, ``lower``, ``upper``, ``boundary_radius``), and ``batch`` (samples per round, default
-            32), ``max_nodes`` (default 32768), ``shortcut_rounds`` (default 20).
+            32), ``max_nodes`` (default 32768), ``shortcut_rounds`` (default 20) and ``local``
+            (share of samples drawn near the growing tree, default 0.5: on four WAM cage goals
+            plain RRT-Connect found no way in within 15 s, with half the samples local it found
+            two).
 
     Returns:
         (k, N, D) means in the problem's dtype/device, the searched ones first, or None when no
@@ -157,10 +160,10 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         raise ValueError(f"global_seed_means seeds one start/goal pair; this problem has {problem.batch_size}")
     t0 = time.perf_counter()
     st = seed_settings(problem)
-    extra = {key: settings.pop(key) for key in ("batch", "max_nodes", "shortcut_rounds") if key in settings}
+    extra = {key: settings.pop(key) for key in ("batch", "max_nodes", "shortcut_rounds", "local") if key in settings}
     unknown = set(settings) - set(st)
     if unknown:
-        raise ValueError(f"unknown setting(s) {sorted(unknown)}; known: {sorted(st) + ['batch', 'max_nodes', 'shortcut_rounds']}")
+        raise ValueError(f"unknown setting(s) {sorted(unknown)}; known: {sorted(st) + ['batch', 'max_nodes', 'shortcut_rounds', 'local']}")
     st.update(settings)
     batch, max_nodes = extra.get("batch", 32), extra.get("max_nodes", 32768)
     n = problem.dof
@@ -182,7 +185,8 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         path = None
         if cap > 0:
             path = rrt_connect(valid, start, goal, st["lower"], st["upper"], generator=generator, max_time=cap,
-                               max_nodes=max_nodes, step=st["step"], resolution=st["resolution"], batch=batch)
+                               max_nodes=max_nodes, step=st["step"], resolution=st["resolution"], batch=batch,
+                               local=extra.get("local", 0.5))
         if path is None:
             if means or len(checks) == 1:
                 break

@@ -121,7 +121,7 @@ class _Tree:
 def rrt_connect(valid, start: torch.Tensor, goal: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, *,
                 generator: torch.Generator | None = None, max_time: float = 5.0, max_nodes: int = 32768,
                 max_rounds: int = 10_000, step: float = 0.3, resolution: float = 0.05,
-                batch: int = 32, num_threads: int | None = None) -> torch.Tensor | None:
+                batch: int = 32, local: float = 0.0, num_threads: int | None = None) -> torch.Tensor | None:
     """Bidirectional RRT-Connect (Kuffner & LaValle 2000) with batched extend and connect.
 
     Two trees grow from the start (A) and the goal (B). One round, with the trees' roles swapped
@@ -145,11 +145,14 @@ def rrt_connect(valid, start: torch.Tensor, goal: torch.Tensor, lower: torch.Ten
         generator: torch.Generator of the samples; with the same generator state, the same
             ``valid`` and a search that ends before ``max_time`` the result is the same.
         max_time: seconds before giving up (checked once per round).
-        max_nodes: capacity of each tree; the search gives up when one is full.
+        max_nodes: capacity of each tree; a full tree stops growing (the other goes on), the search
+            gives up when both are full.
         max_rounds: rounds before giving up.
         step: largest Euclidean length of an extend edge.
         resolution: largest joint step between checked configurations of an edge.
         batch: samples per round.
+        local: share of each round's samples drawn near the growing tree instead of uniformly
+            (a random node plus N(0, step² I), clipped to the box); 0 is plain RRT-Connect.
         num_threads: torch threads during the search (None: one on a CPU, where the many small
             tensor operations of a round lose more to thread hand-offs than they gain, see
             :mod:`torch_gvimp.threads`; 0: leave torch's setting).
@@ -171,11 +174,11 @@ def rrt_connect(valid, start: torch.Tensor, goal: torch.Tensor, lower: torch.Ten
     start = torch.as_tensor(start)
     with thread_budget(num_threads, 0, start.device):
         return _rrt_connect(valid, start, goal, lower, upper, generator, max_time, max_nodes, max_rounds, step,
-                            resolution, batch)
+                            resolution, batch, local)
 
 
 def _rrt_connect(valid, start, goal, lower, upper, generator, max_time, max_nodes, max_rounds, step, resolution,
-                 batch):
+                 batch, local):
     if not start.is_floating_point():
         start = start.to(torch.get_default_dtype())
     like = dict(dtype=start.dtype, device=start.device)
@@ -206,10 +209,22 @@ def _rrt_connect(valid, start, goal, lower, upper, generator, max_time, max_node
         if time.perf_counter() - t0 > max_time:
             return None
         A, B = trees if a_is_start else trees[::-1]
-        if A.size >= max_nodes or B.size >= max_nodes:
-            return None
+        if A.size >= max_nodes:
+            # a full tree stops growing but stays a target: the other one (often the one trapped
+            # in a narrow passage, e.g. a goal inside a cage) goes on extending and connecting
+            if B.size >= max_nodes:
+                return None
+            a_is_start = not a_is_start
+            continue
         # 1-2. extend A towards the samples
         s = lower + torch.rand(batch, n, generator=generator, dtype=start.dtype).to(start.device) * (upper - lower)
+        if local > 0:
+            # a share of the samples near random nodes of A: a tree in a narrow passage (a goal in
+            # a cage) mostly fails to extend towards uniform samples, but grows locally
+            k = int(round(local * batch))
+            pick = torch.randint(A.size, (k,), generator=generator).to(start.device)
+            jitter = torch.randn(k, n, generator=generator, dtype=start.dtype).to(start.device) * step
+            s[:k] = torch.minimum(torch.maximum(A.nodes[pick] + jitter, lower), upper)
         near = A.nearest(s)
         q_near = A.nodes[near]
         d = s - q_near
