@@ -89,7 +89,8 @@ def path_to_mean(path: torch.Tensor, n_states: int, total_time: float) -> torch.
 def seed_settings(problem) -> dict:
     """The sampling settings :func:`global_seed_means` uses by default for this problem: a dict of
     ``resolution`` (largest joint step between checked configurations), ``step`` (extend length:
-    2.5 % of the sampling box's diagonal, 0.33 rad for the WAM), ``margin`` (clearance asked of every sphere), ``lower``,
+    2.5 % of the sampling box's diagonal, 0.33 rad for the WAM), ``margin`` (clearance asked of
+    every sphere), ``fallback_margin``, ``lower``,
     ``upper`` (sampling box: the joint limits, or for a point robot its SDF's bounds shrunk by its
     radius, :func:`torch_gvimp.explore.sample_bounds`) and ``boundary_radius``.
 
