@@ -15,10 +15,10 @@ def self_collision_of(problem):
     """The problem's self-collision factor, or None.
 
     The one place that knows where a :class:`~torch_gvimp.Problem` keeps it (``problem.
-    self_collision``, a factor with ``clearance(q) (..., n) → (...,)`` and, optionally,
+    self_collision_factor``, a factor with ``clearance(q) (..., n) → (...,)`` and, optionally,
     ``signed_distance_from_centers(centers (..., S, d)) → (..., P)``, which saves a second
     forward kinematics)."""
-    return getattr(problem, "self_collision", None)
+    return getattr(problem, "self_collision_factor", None)
 
 
 class SphereValidity:
