@@ -194,7 +194,7 @@ def _handed_out(res) -> tuple[int, bool]:
     rep = getattr(res, "report", None)
     if rep is not None:
         return int(rep.best_index), bool(rep.passed)
-    return int(res.settings["best_index"]), bool(res.settings["passed"])
+    return int(res.settings["best_index"]), bool(res.settings["passed"])   # results of format 1
 
 
 def _initial_means(problem, K: int, gen):

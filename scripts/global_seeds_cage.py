@@ -123,7 +123,7 @@ def run(goals: int = 4, seed: int = 0, budget: float = 10.0, dtype=torch.float64
         r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(seed))
         row["local_s"] = time.perf_counter() - t
         row["local_own"] = bool(r.settings["passed"])
-        row["local_exact"] = float(check_plans(robot, boxes, r.mean[r.settings["best_index"]][None], p.total_time)["clearance"][0])
+        row["local_exact"] = float(check_plans(robot, boxes, r.mean[r.best_index][None], p.total_time)["clearance"][0])
         t = time.perf_counter()
         m = global_seed_means(p, tgd.default_seeds(robot), torch.Generator().manual_seed(seed), budget)
         row["rrt_s"] = time.perf_counter() - t
@@ -133,7 +133,7 @@ def run(goals: int = 4, seed: int = 0, budget: float = 10.0, dtype=torch.float64
             r = tgd.plan_with_defaults(p, init_mean=m, strategy=dict(restarts=0, map_rescue=False))
             row["global_plan_s"] = time.perf_counter() - t
             row["global_own"] = bool(r.settings["passed"])
-            row["global_exact"] = float(check_plans(robot, boxes, r.mean[r.settings["best_index"]][None], p.total_time)["clearance"][0])
+            row["global_exact"] = float(check_plans(robot, boxes, r.mean[r.best_index][None], p.total_time)["clearance"][0])
             row["global_stages"] = [s["stage"] for s in r.settings["stages"]]
         rows.append(row)
         print(json.dumps(row), flush=True)

@@ -43,7 +43,7 @@ def test_starts_and_goals_are_clear_on_meshes_and_hands_in_their_target(problems
     for p in problems:
         e = bs.ROBOTS[p["robot"]]
         if p["robot"] not in judges:               # a fresh judge, not the generator's
-            judges[p["robot"]] = MeshJudge(e.urdf(), joint_names=list(e.joints), locked=e.locked, srdf=e.srdf())
+            judges[p["robot"]] = MeshJudge(e.urdf(), joint_names=list(e.joints), locked=e.locked, srdf=None if e.srdf is None else e.srdf())
         judge = judges[p["robot"]]
         judge.set_scene(p["obstacles"])
         start, goal = judge.check(np.array(p["start"])), judge.check(np.array(p["goal"]))
