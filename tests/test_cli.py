@@ -300,7 +300,8 @@ def test_spheres_then_plan_with_an_outside_urdf(tmp_path, capsys, monkeypatch):
     assert "Wrote arm3_spheres.yaml" in out
     spheres = tg.robots.load_spheres(tmp_path / "arm3_spheres.yaml")
     assert set(spheres) == {"l1", "l2", "l3"} and all(1 <= len(v) <= 4 for v in spheres.values())
-    (tmp_path / "scene.yaml").write_text("obstacles:\n  - box: {center: [0.45, 0.0, 0.2], size: [0.1, 0.6, 0.4]}\n")
+    # field: grid: this checks the automatic grid (a 3-D scene of primitives is otherwise grid-free)
+    (tmp_path / "scene.yaml").write_text("field: grid\nobstacles:\n  - box: {center: [0.45, 0.0, 0.2], size: [0.1, 0.6, 0.4]}\n")
     (tmp_path / "p.yaml").write_text(
         "robot: {urdf: arm3.urdf, spheres: arm3_spheres.yaml}\nscene: scene.yaml\n"
         "start: [-1.0, 0.3, 0.5]\ngoal: [1.0, 0.3, 0.5]\nproblem: {n_states: 8}\n"

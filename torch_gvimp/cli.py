@@ -268,6 +268,9 @@ def _describe_spec(spec):
     sc, rb = spec.get("scene", {}), spec.get("robot", {})
     scene = sc.get("name") or (os.path.basename(sc["sdf"]) if "sdf" in sc else None) or \
         (os.path.basename(sc["source"]) if sc.get("source") else "an inline scene")
+    field = (sc.get("primitives") or {}).get("field")
+    if field in ("grid", "exact"):              # which field the scene was planned on
+        scene += " (field: exact primitive distances, no grid)" if field == "exact" else " (field: SDF grid)"
     robot = rb.get("name") or (os.path.basename(rb["urdf"]) if "urdf" in rb else "a robot")
     return scene, robot
 
@@ -337,7 +340,7 @@ def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
                    f"{n_ok} other plan{'s' * (n_ok > 1)} passed it, but the strategy's select picked the lowest "
                    "total objective of the last stage")
             text = (f"Best plan {b['index']}: FAILED the planner's own collision check (the mean at {cp} GP-interpolated "
-                    f"states per segment against the SDF grid and the joint limits): {why}, with "
+                    f"states per segment against the scene's SDF and the joint limits): {why}, with "
                     f"{_own_check_failure(result, b['index'])}. "
                     f"The problem's strict sphere check: clearance {b['clearance']:.3g}")
         else:

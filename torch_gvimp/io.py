@@ -6,8 +6,9 @@
   ``marginal_covariances`` (B, N, D, D), ``cov_lower`` (B, N−1, D, D) when known,
   ``converged`` (B,), ``costs.<part>`` (B,), ``history.<name>`` (K+1, B);
 - ``start_state``, ``goal_state`` (B, D) of the problem, and its SDF (``sdf.values``,
-  ``sdf.origin``, ``sdf.cell_size``) unless the scene is a shipped one (rebuilt by name) or the grid
-  is large (rebuilt from the stored scene description);
+  ``sdf.origin``, ``sdf.cell_size``) unless the scene is a shipped one (rebuilt by name), the grid
+  is large (rebuilt from the stored scene description) or there is no grid (a grid-free
+  ``PrimitiveSDF``: its primitives are stored in the description and rebuilt);
 - ``meta``: a JSON text with the library version, iterations, temperature, wall time, the
   planner settings and the problem description (robot, scene, start, goal, Problem keyword
   arguments; ``settings["spec"]`` when the result came from a problem file), and the ranked
@@ -95,7 +96,13 @@ def describe_problem(problem) -> dict:
           "goal_cov": problem.goal_cov, "interpolation": problem.interpolation}
     if getattr(problem, "joint_limit_factor", None) is None and getattr(robot, "joint_limits", None) is not None:
         kw["joint_limits"] = None
-    return {"robot": r_spec, "scene": {"stored": True}, "start": _json_safe(problem.start_state[0]),
+    scene = {"stored": True}
+    if not hasattr(problem.sdf, "values") and hasattr(problem.sdf, "primitives"):
+        # a grid-free PrimitiveSDF: its primitives are the description (there are no grid values)
+        from .sdf import scene as geometry
+        scene = {"stored": True, "field": "exact",
+                 "geometry": geometry.to_plain(geometry.primitive_obstacles(problem.sdf.primitives))}
+    return {"robot": r_spec, "scene": scene, "start": _json_safe(problem.start_state[0]),
             "goal": _json_safe(problem.goal_state[0]), "problem": _json_safe(kw),
             "dtype": str(problem.dtype).replace("torch.", "")}
 
@@ -285,8 +292,11 @@ def _scene_from_spec(s_spec, sdf):
             geo = geometry.from_plain(s_spec["geometry"])
         except (ValueError, OSError):
             geo = []
+        g = s_spec["primitives"]
+        if g.get("field") == "exact":         # a grid-free scene: its exact field, from the geometry
+            sdf = geometry.primitive_field(geometry.from_plain(s_spec["geometry"]))
+            return geometry.SceneData(sdf, s_spec, geo, "stored scene", "scene stored with the result", field="exact")
         if sdf is None:
-            g = s_spec["primitives"]
             sdf = geometry.build(geo, g["origin"], g["shape"], g["cell_size"])
     if sdf is None:
         raise ValueError("the result stores neither its SDF nor a scene description it can be rebuilt from")
@@ -311,6 +321,9 @@ def _rebuild_problem(spec, data, dtype, meta, rebuild):
             r_spec["spheres"] = meta["robot_spheres"]       # the fitted spheres: no refit
         robot = _robot_from_spec(r_spec)
         if spec.get("scene", {}).get("stored"):       # described by describe_problem: the grid is stored
+            if sdf is None and spec["scene"].get("field") == "exact":     # ... or the exact primitives
+                from .sdf import scene as geometry
+                sdf = geometry.primitive_field(geometry.from_plain(spec["scene"]["geometry"]))
             if sdf is None:
                 raise ValueError("the result stores neither its SDF nor a scene description")
         else:

@@ -23,8 +23,10 @@ def confidence_scale(p: float = 0.997, dim: int = 2) -> float:
 def plot_sdf(sdf, ax=None, boxes=None, cmap="Greys"):
     """Draw a 2-D SDF: obstacles (sdf < 0) filled, and the zero contour. boxes: optional
     (centers (K, 2), sizes (K, 2)) drawn as outlines."""
+    from .sdf.scene import drawing_grid
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 5.5))
+    sdf = drawing_grid(sdf)              # a grid-free PrimitiveSDF is drawn from its values on a grid
     v = sdf.values.detach().cpu().double().numpy()
     lo, hi = (t.detach().cpu().double().numpy() for t in sdf.bounds)
     ax.imshow((v < 0).T.astype(float), origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap=cmap, alpha=0.6,

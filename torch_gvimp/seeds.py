@@ -71,7 +71,8 @@ def init_kinds(k: int) -> list[str]:
 def sample_bounds(problem) -> tuple[torch.Tensor, torch.Tensor]:
     """(lower (n,), upper (n,)) box that via-points are drawn from: the joint limits where the
     robot has finite ones, else, for a point robot living in its SDF's space, the SDF's bounds
-    shrunk by the robot's largest sphere radius, else [−π, π]."""
+    (a grid-free PrimitiveSDF's padded by half their longest side) shrunk by the robot's largest
+    sphere radius, else [−π, π]."""
     n = problem.dof
     like = dict(dtype=problem.dtype, device=problem.device)
     lo = torch.full((n,), -math.pi, **like)
@@ -79,6 +80,9 @@ def sample_bounds(problem) -> tuple[torch.Tensor, torch.Tensor]:
     robot, sdf = problem.robot, problem.sdf
     if getattr(robot, "joint_limits", None) is None and n == getattr(sdf, "dim", -1) and hasattr(sdf, "bounds"):
         b_lo, b_hi = (t.to(**like) for t in sdf.bounds)
+        if not hasattr(sdf, "values"):      # a grid-free field's bounds hug its obstacles: pad them as an automatic grid is
+            pad = max(0.5 * float((b_hi - b_lo).max()), 1e-3)
+            b_lo, b_hi = b_lo - pad, b_hi + pad
         r = float(robot.radii.max()) if getattr(robot, "num_spheres", 0) else 0.0
         r = min(r, 0.25 * float((b_hi - b_lo).min()))
         lo, hi = b_lo + r, b_hi - r

@@ -214,8 +214,9 @@ class PlanViewer:
 
     # ------------------------------------------------------------------ scene
     def _draw_scene(self):
+        from ..sdf.scene import drawing_grid
         sc = self.server.scene
-        sdf = self.problem.sdf
+        sdf = drawing_grid(self.problem.sdf)      # a grid-free PrimitiveSDF: its values over its padded bounds
         meshes = geo.obstacle_meshes(getattr(self.result, "scene", None), sdf)
         if not meshes and self.dim == 3:
             level = geo.sdf_zero_level_set(sdf)
@@ -267,7 +268,8 @@ class PlanViewer:
             sc.add_icosphere(f"/scene/{name}", radius=0.015 * self._span(), color=rgb, position=p)
 
     def _span(self) -> float:
-        sdf = self.problem.sdf
+        from ..sdf.scene import drawing_grid
+        sdf = drawing_grid(self.problem.sdf)
         return float(sdf.cell_size) * (max(sdf.values.shape) - 1)
 
     # ------------------------------------------------------------------ GUI

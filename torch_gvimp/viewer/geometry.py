@@ -27,6 +27,8 @@ CONFIDENCE = 0.997
 
 def _flat_height(sdf) -> float:
     """Thickness given to 2-D obstacles (extruded to slabs z ∈ [−h, 0], so they have a top face to see)."""
+    from ..sdf.scene import drawing_grid
+    sdf = drawing_grid(sdf)              # a grid-free PrimitiveSDF: its values on a grid over its bounds
     span = float(sdf.cell_size) * (max(sdf.values.shape) - 1)
     return 0.02 * span
 
@@ -35,9 +37,9 @@ def obstacle_meshes(scene, sdf) -> list:
     """The scene's drawable obstacles as world-frame trimeshes; empty when the scene lists none.
 
     scene: a :class:`~torch_gvimp.problem_file.SceneData` (``obstacles``: box/sphere/mesh dicts) or None.
-    sdf: the problem's SDFGrid (its dimension tells 2-D from 3-D)."""
+    sdf: the problem's SDFGrid or PrimitiveSDF (its dimension tells 2-D from 3-D)."""
     out = []
-    dim = int(sdf.values.ndim)
+    dim = int(sdf.dim)
     h = _flat_height(sdf) if dim == 2 else 0.0
     for ob in (getattr(scene, "obstacles", None) or []):
         kind = ob.get("type")
@@ -61,6 +63,20 @@ def obstacle_meshes(scene, sdf) -> list:
                 c = np.append(c, -h / 2)
             m.apply_translation(c)
             out.append(m)
+        elif kind in ("cylinder", "capsule", "cone"):
+            T = np.eye(4)
+            T[:3, :3] = np.asarray(ob["rotation"], dtype=float)
+            T[:3, 3] = np.asarray(ob["center"], dtype=float)
+            r = float(ob["radius"])
+            if kind == "cylinder":
+                m = trimesh.creation.cylinder(radius=r, height=float(ob["length"]), sections=32)
+            elif kind == "capsule":                # trimesh's capsule: centred, segment length `height`
+                m = trimesh.creation.capsule(height=float(ob["length"]), radius=r, count=[32, 32])
+            else:                                  # trimesh's cone has its base at z = 0; MoveIt's at −h/2
+                m = trimesh.creation.cone(radius=r, height=float(ob["height"]), sections=32)
+                m.apply_translation([0.0, 0.0, -0.5 * float(ob["height"])])
+            m.apply_transform(T)
+            out.append(m)
         elif kind == "mesh":
             out.append(ob["mesh"])
     return out
@@ -70,6 +86,8 @@ def sdf_zero_level_set(sdf):
     """A 3-D SDF's zero level set as a world-frame trimesh (marching cubes), or None if the field
     never changes sign."""
     from skimage import measure
+    from ..sdf.scene import drawing_grid
+    sdf = drawing_grid(sdf)
     v = sdf.values.detach().cpu().double().numpy()
     if not (v.min() < 0 < v.max()):
         return None
@@ -82,6 +100,8 @@ def sdf_zero_level_set(sdf):
 def sdf_contours(sdf) -> list:
     """A 2-D SDF's zero level set as polylines: list of (P, 2) world points (marching squares)."""
     from skimage import measure
+    from ..sdf.scene import drawing_grid
+    sdf = drawing_grid(sdf)
     v = sdf.values.detach().cpu().double().numpy()
     origin = sdf.origin.detach().cpu().double().numpy()
     return [c * float(sdf.cell_size) + origin for c in measure.find_contours(v, 0.0)]
