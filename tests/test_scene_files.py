@@ -305,3 +305,18 @@ def test_drawing_grid_of_a_primitive_sdf_covers_it():
     from torch_gvimp.viewer import geometry as vgeo
     meshes = vgeo.obstacle_meshes(sc, sc.sdf)
     np.testing.assert_allclose(meshes[0].bounds, [[0.4, -0.1, 0.1], [0.6, 0.1, 0.5]], atol=1e-9)
+
+
+def test_plot_of_a_2d_exact_field_draws_its_inside():
+    from torch_gvimp.plot import plot_sdf
+    sc = scene_of({"field": "exact", "obstacles": [{"box": {"center": [0, 0], "size": [2, 1], "angle": 0.3}},
+                                                   {"circle": {"center": [3, 1], "radius": 0.8}}]})
+    assert isinstance(sc.sdf, PrimitiveSDF)
+    ax = plot_sdf(sc.sdf)
+    g = geometry.drawing_grid(sc.sdf)
+    np.testing.assert_array_equal(np.asarray(ax.images[0].get_array()), (g.values.numpy() < 0).T.astype(float))
+    # the picture's grid holds the exact values at its nodes, and covers the obstacles
+    assert (g.bounds[0] < torch.tensor([-1.2, -1.0], dtype=torch.float64)).all()
+    assert (g.bounds[1] > torch.tensor([3.8, 1.8], dtype=torch.float64)).all()
+    node = g.origin + g.cell_size * torch.tensor([17, 23], dtype=torch.float64)
+    torch.testing.assert_close(g.values[17, 23], sc.sdf(node), rtol=0, atol=1e-12)
