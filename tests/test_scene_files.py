@@ -320,3 +320,21 @@ def test_plot_of_a_2d_exact_field_draws_its_inside():
     assert (g.bounds[1] > torch.tensor([3.8, 1.8], dtype=torch.float64)).all()
     node = g.origin + g.cell_size * torch.tensor([17, 23], dtype=torch.float64)
     torch.testing.assert_close(g.values[17, 23], sc.sdf(node), rtol=0, atol=1e-12)
+
+
+def test_viewer_draws_a_grid_free_result_from_its_primitives(moveit_plan):
+    d, _ = moveit_plan
+    r = workflow.load_result(d / "table.npz")
+    from torch_gvimp.viewer import geometry as vgeo
+    meshes = vgeo.obstacle_meshes(r.scene, r.problem.sdf)
+    assert len(meshes) == 8
+    lo = np.min([m.bounds[0] for m in meshes], 0)
+    hi = np.max([m.bounds[1] for m in meshes], 0)
+    b_lo, b_hi = (t.numpy() for t in r.problem.sdf.bounds)
+    np.testing.assert_allclose(lo, b_lo, atol=1e-3)
+    np.testing.assert_allclose(hi, b_hi, atol=1e-3)
+    viewer = tg.view(r, port=0, samples=1, block=False)        # draws the scene and bounds the camera
+    try:
+        assert viewer._span() > float((r.problem.sdf.bounds[1] - r.problem.sdf.bounds[0]).max())
+    finally:
+        viewer.stop()
