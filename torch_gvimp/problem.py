@@ -361,26 +361,53 @@ class Problem:
         return self.taps if own is None else own
 
     def state_cost(self, x: torch.Tensor) -> dict:
-        """Σ ψ of the state factors at the taps of trajectories x (B, N, D): dict name → (B,)."""
+        """Σ ψ of the state factors at the taps of trajectories x (B, N, D): dict name → (B,).
+
+        Factors at the same taps and rows share the tapped states, and factors of one
+        ``sphere_robot`` share its sphere centres (computed once, :func:`torch_gvimp.gvi.evaluate.node_psi`)."""
+        from .gvi.evaluate import node_psi
+        taps = [self.taps_of(f) for f in self.state_factors]
+        groups: dict = {}
+        for i, f in enumerate(self.state_factors):
+            groups.setdefault((id(taps[i]), f.rows), []).append(i)
+        psi = [None] * len(self.state_factors)
+        for idx in groups.values():
+            t, rows = taps[idx[0]], self.state_factors[idx[0]].rows
+            z = t.states(x)[..., : rows]                          # (B, N−1, J, rows)
+            for i, v in zip(idx, node_psi([self.state_factors[i] for i in idx], z)):
+                psi[i] = (v * t.mask.to(x.dtype)).sum((-1, -2))
         out = {}
-        for f in self.state_factors:
-            taps = self.taps_of(f)
-            z = taps.states(x)                                    # (B, N−1, J, ≥ rows)
-            v = (f.psi(z[..., : f.rows]) * taps.mask.to(x.dtype)).sum((-1, -2))
+        for f, v in zip(self.state_factors, psi):
             out[f.name] = out.get(f.name, 0) + v
         return out
 
-    def clearance(self, x: torch.Tensor, include_support_only: bool = False) -> torch.Tensor:
-        """Smallest sphere clearance sdf(c) − r over all interior support states and interpolated
-        taps of trajectories x (B, N, D) → (B,). Negative: the trajectory collides."""
-        z = self.taps.states(x)[..., : self.dof]
-        c = self.obstacle.clearance(z)                            # (B, N−1, J)
+    def _tap_minimum(self, c: torch.Tensor, include_support_only: bool) -> torch.Tensor:
+        """Smallest value of c (B, N−1, J) over the problem's active taps → (B,)."""
         mask = self.taps.mask
         if include_support_only:
             mask = mask.clone()
             mask[:, 1:] = False
         c = torch.where(mask, c, torch.full_like(c, math.inf))
         return c.flatten(1).amin(-1)
+
+    def clearances(self, x: torch.Tensor, include_support_only: bool = False) -> dict:
+        """{"obstacle": (B,), "self": (B,)}: :meth:`clearance` and :meth:`self_clearance` of
+        trajectories x (B, N, D) from one evaluation of the sphere centres at the taps."""
+        z = self.taps.states(x)[..., : self.dof]
+        centers = self.robot.sphere_centers(z)                    # (B, N−1, J, S, d)
+        out = {"obstacle": self._tap_minimum(self.obstacle.clearance_from_centers(centers), include_support_only)}
+        if self.self_collision_factor is None:
+            out["self"] = torch.full(x.shape[:1], math.inf, dtype=x.dtype, device=x.device)
+        else:
+            out["self"] = self._tap_minimum(self.self_collision_factor.clearance_from_centers(centers),
+                                            include_support_only)
+        return out
+
+    def clearance(self, x: torch.Tensor, include_support_only: bool = False) -> torch.Tensor:
+        """Smallest sphere clearance sdf(c) − r over all interior support states and interpolated
+        taps of trajectories x (B, N, D) → (B,). Negative: the trajectory collides."""
+        z = self.taps.states(x)[..., : self.dof]
+        return self._tap_minimum(self.obstacle.clearance(z), include_support_only)
 
     def self_clearance(self, x: torch.Tensor, include_support_only: bool = False) -> torch.Tensor:
         """Smallest sphere-pair clearance ‖c_i − c_j‖ − r_i − r_j of the checked pairs over all
@@ -389,19 +416,14 @@ class Problem:
         if self.self_collision_factor is None:
             return torch.full(x.shape[:1], math.inf, dtype=x.dtype, device=x.device)
         z = self.taps.states(x)[..., : self.dof]
-        c = self.self_collision_factor.clearance(z)               # (B, N−1, J)
-        mask = self.taps.mask
-        if include_support_only:
-            mask = mask.clone()
-            mask[:, 1:] = False
-        c = torch.where(mask, c, torch.full_like(c, math.inf))
-        return c.flatten(1).amin(-1)
+        return self._tap_minimum(self.self_collision_factor.clearance(z), include_support_only)
 
     def collision_free(self, x: torch.Tensor) -> torch.Tensor:
         """(B,) bool: every sphere of every interior support state (and interpolated state) has
         sdf(centre) ≥ radius (SPEC §4's strict check) and, with self-collision on, every checked
         sphere pair ‖c_i − c_j‖ ≥ r_i + r_j."""
-        return (self.clearance(x) >= 0) & (self.self_clearance(x) >= 0)
+        c = self.clearances(x)
+        return (c["obstacle"] >= 0) & (c["self"] >= 0)
 
     def __repr__(self):
         return (f"Problem(robot={type(self.robot).__name__}(dof={self.dof}), N={self.n_states}, T={self.total_time}, "

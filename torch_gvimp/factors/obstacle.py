@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["StateFactor", "ObstacleFactor"]
+__all__ = ["StateFactor", "ObstacleFactor", "sphere_centers_jacobian"]
 
 
 class StateFactor:
@@ -24,12 +24,21 @@ class StateFactor:
     - :meth:`taps_for`: the :class:`~torch_gvimp.factors.Taps` it is evaluated at, or None for the
       problem's;
     - :meth:`psi` (GVI) and :meth:`residual` (GPMP2's Gauss–Newton, with ψ = ½‖e‖²).
+
+    Sphere factors (obstacle, self-collision) read q only through the robot's sphere centres
+    c(q). They declare ``sphere_robot`` (the robot whose ``sphere_centers`` they read) and
+    :meth:`psi_from_centers` / :meth:`residual_jacobian_from_centers`; a solver then computes the
+    centres (and their Jacobian ∂c/∂q) once per set of nodes for every factor of the same robot
+    (:func:`sphere_centers_jacobian`), and each factor keeps its own cost name and its own
+    moments. ``psi(q)`` must equal ``psi_from_centers(q, robot.sphere_centers(q))``.
     """
 
     name: str = "custom"
     rows: int
     closed_form: bool = False
     quadrature = None
+    #: the robot whose sphere centres the factor reads (see above), or None
+    sphere_robot = None
 
     def taps_for(self, problem):
         """The taps this factor is evaluated at (a :class:`~torch_gvimp.factors.Taps`), or None
@@ -48,6 +57,34 @@ class StateFactor:
     def residual(self, z: torch.Tensor) -> torch.Tensor:  # pragma: no cover - interface
         """Weighted residual e(z) with ψ = ½‖e‖²: (..., rows) → (..., r)."""
         raise NotImplementedError(f"{type(self).__name__} defines ψ directly and has no residual form")
+
+    def psi_from_centers(self, z: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
+        """ψ(z) from z (..., rows) and the centres c(z) (..., S, d) of ``sphere_robot`` → (...,);
+        only for factors with a ``sphere_robot``."""
+        raise NotImplementedError(f"{type(self).__name__} does not read sphere centres")
+
+    def residual_jacobian_from_centers(self, z: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
+        """e(z) (M, r) and ∂e/∂z (M, r, rows) from z (M, rows), the centres c (M, S, d) and their
+        Jacobian ∂c/∂q (M, S, d, n); only for factors with a ``sphere_robot``."""
+        raise NotImplementedError(f"{type(self).__name__} does not read sphere centres")
+
+
+def sphere_centers_jacobian(robot, q: torch.Tensor):
+    """Sphere centres c(q) (M, S, d) and their Jacobian ∂c/∂q (M, S, d, n) at q (M, n).
+
+    One forward-mode pass over an n-fold batch (tangent e_k in copy k) instead of one reverse
+    pass per output row: n passes' worth of work for any number of spheres."""
+    import torch.autograd.forward_ad as fwAD
+    M, n = q.shape
+    q = q.detach()
+    primal = q.unsqueeze(0).expand(n, M, n).contiguous()
+    tangent = torch.eye(n, dtype=q.dtype, device=q.device)[:, None, :].expand(n, M, n).contiguous()
+    with fwAD.dual_level():
+        c = robot.sphere_centers(fwAD.make_dual(primal, tangent))
+        value, dc = fwAD.unpack_dual(c)
+    if dc is None:                                                 # centres that do not depend on q
+        dc = torch.zeros_like(value)
+    return value[0], dc.permute(1, 2, 3, 0)
 
 
 class ObstacleFactor(StateFactor):
@@ -68,23 +105,54 @@ class ObstacleFactor(StateFactor):
         self.robot, self.sdf = robot, sdf
         self.epsilon, self.sigma_obs = epsilon, sigma_obs
         self.rows = robot.dof
+        self.sphere_robot = robot
+
+    def signed_distance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """sdf(c_j) − r_j of every sphere: centers (..., S, d) → (..., S)."""
+        return self.sdf(centers) - self.robot.sphere_radii(centers)
 
     def signed_distance(self, q: torch.Tensor) -> torch.Tensor:
         """sdf(c_j(q)) − r_j of every sphere: q (..., n) → (..., S)."""
-        centers = self.robot.sphere_centers(q)
-        return self.sdf(centers) - self.robot.sphere_radii(q)
+        return self.signed_distance_from_centers(self.robot.sphere_centers(q))
+
+    def hinge_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """h from sphere centres (..., S, d) → (..., S)."""
+        return torch.relu(self.epsilon - self.signed_distance_from_centers(centers))
 
     def hinge(self, q: torch.Tensor) -> torch.Tensor:
         """h(q): (..., n) → (..., S)."""
-        return torch.relu(self.epsilon - self.signed_distance(q))
+        return self.hinge_from_centers(self.robot.sphere_centers(q))
 
     def residual(self, q: torch.Tensor) -> torch.Tensor:
         return self.hinge(q) / torch.as_tensor(self.sigma_obs, dtype=q.dtype, device=q.device).sqrt()
 
+    def psi_from_centers(self, q: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
+        """ψ = ½ Σ_j h_j² / σ_obs from the centres (..., S, d) → (...,)."""
+        return 0.5 * self.hinge_from_centers(centers).square().sum(-1) / self.sigma_obs
+
     def psi(self, q: torch.Tensor) -> torch.Tensor:
-        h = self.hinge(q)
-        return 0.5 * h.square().sum(-1) / self.sigma_obs
+        return self.psi_from_centers(q, self.robot.sphere_centers(q))
+
+    def residual_jacobian_from_centers(self, q: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
+        """e_j = h_j / √σ_obs (M, S) and ∂e_j/∂q = −[h_j > 0] ∇sdf(c_j)ᵀ ∂c_j/∂q / √σ_obs (M, S, n)
+        from the centres (M, S, d) and ∂c/∂q (M, S, d, n); ∇sdf by one reverse pass (the points
+        are independent)."""
+        c = centers.detach().requires_grad_(True)
+        with torch.enable_grad():
+            d = self.sdf(c)
+            grad = torch.autograd.grad(d.sum(), c, allow_unused=True)[0]
+        if grad is None:
+            grad = torch.zeros_like(c)
+        scale = torch.as_tensor(self.sigma_obs, dtype=q.dtype, device=q.device).sqrt()
+        h = torch.relu(self.epsilon - (d.detach() - self.robot.sphere_radii(centers)))
+        active = (h > 0).to(q.dtype)
+        J = -(grad.unsqueeze(-2) @ jac).squeeze(-2) * (active / scale).unsqueeze(-1)
+        return h / scale, J
+
+    def clearance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """Smallest sphere clearance from the centres (..., S, d) → (...,)."""
+        return self.signed_distance_from_centers(centers).amin(-1)
 
     def clearance(self, q: torch.Tensor) -> torch.Tensor:
         """Smallest sphere clearance sdf(c_j) − r_j: (..., n) → (...,); negative means collision."""
-        return self.signed_distance(q).amin(-1)
+        return self.clearance_from_centers(self.robot.sphere_centers(q))

@@ -77,6 +77,7 @@ class SelfCollisionFactor(StateFactor):
         self.robot, self.pairs = robot, pairs
         self.epsilon, self.sigma_self = epsilon, sigma_self
         self.rows = robot.dof
+        self.sphere_robot = robot
         P = pairs.shape[0]
         diff = torch.zeros(S, P, dtype=torch.float64)
         cols = torch.arange(P)
@@ -121,9 +122,40 @@ class SelfCollisionFactor(StateFactor):
         """e(q) = h(q) / √σ_self: (..., n) → (..., P)."""
         return self.hinge(q) / torch.as_tensor(self.sigma_self, dtype=q.dtype, device=q.device).sqrt()
 
+    def psi_from_centers(self, q: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
+        """ψ = ½ Σ_p h_p² / σ_self from the centres (..., S, d) → (...,)."""
+        return 0.5 * self.hinge_from_centers(centers).square().sum(-1) / self.sigma_self
+
     def psi(self, q: torch.Tensor) -> torch.Tensor:
         """ψ(q) = ½ Σ_p h_p(q)² / σ_self: (..., n) → (...,)."""
-        return 0.5 * self.hinge(q).square().sum(-1) / self.sigma_self
+        return self.psi_from_centers(q, self.robot.sphere_centers(q))
+
+    def residual_jacobian_from_centers(self, q: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
+        """e_p = h_p / √σ_self (M, P) and ∂e_p/∂q = −[h_p > 0] u_pᵀ (∂c_i/∂q − ∂c_j/∂q) / √σ_self
+        (M, P, n), u_p = (c_i − c_j) / ‖c_i − c_j‖ (0 where the centres coincide, as the
+        autograd of :func:`pair_distance`), from the centres (M, S, d) and ∂c/∂q (M, S, d, n)."""
+        diff_m, rsum = self._consts(centers)
+        M, S, d = centers.shape
+        n = jac.shape[-1]
+        delta = centers.permute(0, 2, 1) @ diff_m                       # (M, d, P) c_i − c_j
+        sq = delta.square().sum(1)                                      # (M, P)
+        tiny = torch.finfo(sq.dtype).tiny
+        dist = sq.clamp_min(tiny).sqrt()
+        u = torch.where(sq > tiny, 1.0 / dist, torch.zeros_like(dist)).unsqueeze(1) * delta   # (M, d, P)
+        jdelta = (jac.permute(0, 2, 3, 1) @ diff_m)                     # (M, d, n, P) ∂(c_i − c_j)/∂q
+        ddist = (u.unsqueeze(2) * jdelta).sum(1)                        # (M, n, P)
+        scale = torch.as_tensor(self.sigma_self, dtype=q.dtype, device=q.device).sqrt()
+        h = self.hinge_from_centers(centers)                            # as residual() computes it
+        active = (h > 0).to(q.dtype)
+        J = -(ddist.mT) * (active / scale).unsqueeze(-1)                # (M, P, n)
+        return h / scale, J
+
+    def clearance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """Smallest pair clearance from the centres (..., S, d) → (...,) (+inf without pairs)."""
+        d = self.signed_distance_from_centers(centers)
+        if d.shape[-1] == 0:
+            return torch.full(d.shape[:-1], float("inf"), dtype=d.dtype, device=d.device)
+        return d.amin(-1)
 
     def clearance(self, q: torch.Tensor) -> torch.Tensor:
         """Smallest pair clearance ‖c_i − c_j‖ − r_i − r_j: (..., n) → (...,); negative means the

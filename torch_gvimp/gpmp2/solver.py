@@ -4,7 +4,10 @@
 
 solved by Levenberg–Marquardt on the Gauss–Newton model. Linear factors contribute their exact
 quadratic (H = P, g = P x − b); least-squares state factors ψ = ½‖e(z)‖² contribute
-Mᵀ Jᵀ J M and Mᵀ Jᵀ e with J = ∂e/∂z from autograd (forward mode, vectorised over all taps).
+Mᵀ Jᵀ J M and Mᵀ Jᵀ e with J = ∂e/∂z: for sphere factors (obstacle, self-collision) the chain
+rule ∂e/∂c · ∂c/∂q with the sphere-centre Jacobian ∂c/∂q computed once per iteration for all of
+them (one forward-mode pass over the dof); for other factors from reverse-mode autograd, one
+batched pass per residual row, vectorised over all taps.
 Damping λ (per batch element) multiplies diag(H):  (H + λ diag H) dx = −g.
 
 Shapes: B batch, N support states, D = 2n, J taps per segment.
@@ -17,7 +20,7 @@ from dataclasses import dataclass, field, fields
 import torch
 
 from .. import checks
-from ..factors import assemble
+from ..factors import assemble, sphere_centers_jacobian
 from ..linalg import BlockTridiag
 from ..result import PlanResult
 from ..seeds import check_init_mean, line_and_bridges
@@ -53,13 +56,25 @@ def _residual_jacobian(factor, z: torch.Tensor):
     return e.detach(), grads.permute(1, 0, 2)
 
 
-def _gauss_newton_terms(problem, f, x):
-    """(factor, Jᵀe (B, N−1, J, r), JᵀJ (B, N−1, J, r, r)) of a least-squares state factor at its taps."""
+def _gauss_newton_terms(problem, f, x, centers=None):
+    """(factor, Jᵀe (B, N−1, J, r), JᵀJ (B, N−1, J, r, r)) of a least-squares state factor at its taps.
+
+    centers: a dict shared by the factors of one call, holding for each ``sphere_robot`` (keyed
+    on (robot, taps, rows)) its centres and their Jacobian at these taps, computed on first use."""
     taps = problem.taps_of(f)
     mask = taps.mask.to(x.dtype)
     z = taps.states(x)[..., : f.rows]                            # (B, N−1, J, rows)
     shape = z.shape[:-1]
-    e, Jz = _residual_jacobian(f, z.reshape(-1, f.rows))
+    zf = z.reshape(-1, f.rows).detach()
+    if f.sphere_robot is not None:
+        key = (id(f.sphere_robot), id(taps), f.rows)
+        cache = {} if centers is None else centers
+        if key not in cache:
+            cache[key] = (taps,) + sphere_centers_jacobian(f.sphere_robot, zf)   # taps kept alive with its id
+        _, c, jc = cache[key]
+        e, Jz = f.residual_jacobian_from_centers(zf, c, jc)
+    else:
+        e, Jz = _residual_jacobian(f, zf)
     e = e.reshape(*shape, -1) * mask[..., None]
     Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
     return f, (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), Jz.mT @ Jz
@@ -117,7 +132,9 @@ class GPMP2:
 
     def gauss_newton(self, problem, x: torch.Tensor):
         """g (B, N, D) and the Gauss–Newton H (BlockTridiag) at trajectories x (B, N, D)."""
-        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x) for f in problem.state_factors))
+        centers: dict = {}                  # sphere centres and ∂c/∂q, once per robot for this x
+        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x, centers)
+                                               for f in problem.state_factors))
         return g, BlockTridiag(diag, lower)
 
     def solve(self, problem, init_mean: torch.Tensor | None = None, seeds: int = 1, generator=None,

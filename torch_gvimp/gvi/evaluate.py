@@ -92,8 +92,46 @@ class Evaluation:
         return self._map(lambda a, b: a.index_copy(0, idx, b), sub)
 
 
+def share_key(taps, factor, rule):
+    """Factors with equal keys are evaluated at the same quadrature nodes (the same taps object,
+    rows and rule), so they share the nodes and, for factors of one ``sphere_robot``, the sphere
+    centres; None for a closed-form factor. The caller keeps ``taps`` alive while keys are compared
+    (the key holds its id)."""
+    if factor.closed_form:
+        return None
+    return (id(taps), factor.rows, id(factor.quadrature or rule))
+
+
+def node_psi(factors, nodes: torch.Tensor) -> list:
+    """ψ of each factor at the same nodes (..., rows) → list of (...,).
+
+    The one per-evaluation cache of sphere centres: c(nodes) is computed once per
+    ``sphere_robot`` (keyed on the robot object, for these nodes only) and handed to each
+    factor's ``psi_from_centers``; other factors get ``psi(nodes)``."""
+    centers = {}
+    out = []
+    for f in factors:
+        robot = f.sphere_robot
+        if robot is None:
+            out.append(f.psi(nodes))
+            continue
+        c = centers.get(id(robot))
+        if c is None:
+            c = centers[id(robot)] = robot.sphere_centers(nodes)
+        out.append(f.psi_from_centers(nodes, c))
+    return out
+
+
 def _factor_moments(problem, factor, mean, cov_diag, cov_lower, rule, want_moments: bool, chunk_nodes: int):
     """E[ψ] per tap (B, N−1, J) and, if asked, the moments for the derivatives."""
+    return _group_moments(problem, [factor], mean, cov_diag, cov_lower, rule, want_moments, chunk_nodes)[0]
+
+
+def _group_moments(problem, factors, mean, cov_diag, cov_lower, rule, want_moments: bool, chunk_nodes: int):
+    """[(E[ψ] per tap (B, N−1, J), moments or None)] of factors sharing one :func:`share_key`
+    (a closed-form factor alone): the marginals, their Cholesky factors and the nodes are formed
+    once, and ψ of every factor is taken at the same nodes (:func:`node_psi`)."""
+    factor = factors[0]
     taps = problem.taps_of(factor)
     rule = factor.quadrature or rule                                    # a factor may bring its own rule
     zm, zc = taps.marginals(mean, cov_diag, cov_lower, factor.rows)      # (B, S, J, r), (B, S, J, r, r)
@@ -102,8 +140,8 @@ def _factor_moments(problem, factor, mean, cov_diag, cov_lower, rule, want_momen
         e, g, h = factor.gaussian_moments(zm, zc, want_moments)
         e = e * mask
         if not want_moments:
-            return e, None
-        return e, ClosedMoments(e, g * mask[..., None], h * mask[..., None, None])
+            return [(e, None)]
+        return [(e, ClosedMoments(e, g * mask[..., None], h * mask[..., None, None]))]
     L, info = torch.linalg.cholesky_ex(zc)
     eye = torch.eye(factor.rows, dtype=zc.dtype, device=zc.device)
     L = torch.where((info == 0)[..., None, None], L, eye)
@@ -116,20 +154,48 @@ def _factor_moments(problem, factor, mean, cov_diag, cov_lower, rule, want_momen
     # chunk over segments so that B·s·J·P nodes per call stay below chunk_nodes
     per_seg = max(B * J * P, 1)
     step = max(1, min(S, chunk_nodes // per_seg))
-    es, exis, exixis = [], [], []
+    es, exis, exixis = ([[] for _ in factors] for _ in range(3))
     for s0 in range(0, S, step):
         sl = slice(s0, s0 + step)
         nodes = zm[:, sl, :, None, :] + (L[:, sl] @ xiT).mT                            # (B, s, J, P, r)
-        psi = factor.psi(nodes) * mask[sl, :, None]                                     # (B, s, J, P)
-        wpsi = psi * w
-        es.append(wpsi.sum(-1))
-        if want_moments:
-            exis.append(wpsi @ xi)                                                       # (B, s, J, r)
-            exixis.append((wpsi @ xixi).unflatten(-1, (r, r)))                           # (B, s, J, r, r)
-    e = torch.cat(es, 1)
-    if not want_moments:
-        return e, None
-    return e, Moments(L, e, torch.cat(exis, 1), torch.cat(exixis, 1))
+        for k, psi in enumerate(node_psi(factors, nodes)):
+            wpsi = psi * mask[sl, :, None] * w                                           # (B, s, J, P)
+            es[k].append(wpsi.sum(-1))
+            if want_moments:
+                exis[k].append(wpsi @ xi)                                                # (B, s, J, r)
+                exixis[k].append((wpsi @ xixi).unflatten(-1, (r, r)))                    # (B, s, J, r, r)
+    out = []
+    for k in range(len(factors)):
+        e = torch.cat(es[k], 1)
+        out.append((e, Moments(L, e, torch.cat(exis[k], 1), torch.cat(exixis[k], 1)) if want_moments else None))
+    return out
+
+
+def state_factor_moments(problem, mean, cov_diag, cov_lower, rule, want_moments: bool = True,
+                         chunk_nodes: int = DEFAULT_CHUNK_NODES) -> list:
+    """[(E[ψ] per tap (B, N−1, J), moments or None)] of every state factor, in the order of
+    ``problem.state_factors``; factors that share their nodes (:func:`share_key`) are evaluated
+    together, so the robot's sphere centres are computed once for the obstacle and the
+    self-collision factor."""
+    groups: dict = {}
+    order = []
+    taps = [problem.taps_of(f) for f in problem.state_factors]      # alive while ids are compared
+    for i, f in enumerate(problem.state_factors):
+        key = share_key(taps[i], f, rule)
+        if key is None:
+            order.append([i])
+        elif key in groups:
+            groups[key].append(i)
+        else:
+            groups[key] = [i]
+            order.append(groups[key])
+    out = [None] * len(problem.state_factors)
+    for idx in order:
+        res = _group_moments(problem, [problem.state_factors[i] for i in idx], mean, cov_diag, cov_lower, rule,
+                             want_moments, chunk_nodes)
+        for i, r in zip(idx, res):
+            out[i] = r
+    return out
 
 
 def evaluate(problem, mean: torch.Tensor, precision: BlockTridiag, temperature, rule, *,
@@ -151,8 +217,8 @@ def evaluate(problem, mean: torch.Tensor, precision: BlockTridiag, temperature, 
     invT = 1.0 / torch.as_tensor(temperature, dtype=mean.dtype, device=mean.device)
     costs = {"prior": invT * problem.expected_prior_cost(mean, cov_diag, cov_lower)}
     moments = [] if want_moments else None
-    for f in problem.state_factors:
-        e, m = _factor_moments(problem, f, mean, cov_diag, cov_lower, rule, want_moments, chunk_nodes)
+    for f, (e, m) in zip(problem.state_factors,
+                         state_factor_moments(problem, mean, cov_diag, cov_lower, rule, want_moments, chunk_nodes)):
         costs[f.name] = costs.get(f.name, 0) + invT * e.sum((-1, -2))
         if want_moments:
             moments.append(m)

@@ -1,0 +1,152 @@
+"""One sphere-centre evaluation shared by the obstacle and the self-collision factor (issue 13.3's
+cost), and the analytic sphere-factor Jacobians of GPMP2's Gauss–Newton terms."""
+from __future__ import annotations
+
+import warnings
+
+import pytest
+import torch
+
+import torch_gvimp as tg
+from torch_gvimp import defaults as tgd
+from torch_gvimp.factors import sphere_centers_jacobian
+from torch_gvimp.gpmp2.solver import _residual_jacobian
+from torch_gvimp.gvi.evaluate import evaluate, natural_gradient
+from torch_gvimp.quadrature import default_quadrature
+
+F64 = torch.float64
+
+
+@pytest.fixture(scope="module")
+def wam_desk():
+    scene = tg.scenes.load("wam_desk")
+    robot = tg.robots.load("wam", **scene.robot_kwargs)
+    start, goal = (torch.tensor(v, dtype=F64) for v in scene.pairs[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = tg.Problem(robot, scene.sdf, start, goal, self_collision=True, dtype=F64, interpolation=2,
+                       **{k: v for k, v in tgd.problem_defaults(robot).items() if k != "interpolation"})
+    assert p.self_collision_factor is not None
+    return p
+
+
+class CountingRobot:
+    """Wraps a robot and counts its sphere_centers calls."""
+
+    def __init__(self, robot):
+        self.robot, self.calls = robot, 0
+
+    def __getattr__(self, name):
+        return getattr(self.robot, name)
+
+    def sphere_centers(self, q):
+        self.calls += 1
+        return self.robot.sphere_centers(q)
+
+
+def _folded_mean(p):
+    # a mean through the desk that folds the elbow: both factors have active hinges
+    mu = p.straight_line()
+    mu[..., 3] = mu[..., 3] + 1.4 * torch.sin(torch.linspace(0, 3.14159, p.n_states, dtype=F64))
+    return mu
+
+
+def test_shared_centres_equal_separate_evaluations(wam_desk):
+    """Objective and natural gradient with the shared centres equal those where every factor
+    computes its own centres from ψ(q) (sphere_robot cleared), to 1e-12 in float64."""
+    p = wam_desk
+    mu = _folded_mean(p)
+    lam = tg.BlockTridiag.identity(1, p.n_states, p.state_dim, scale=50.0, dtype=F64)
+    rule = default_quadrature(p.dof)
+    shared = evaluate(p, mu, lam, 1.0, rule)
+    g1, H1 = natural_gradient(p, mu, shared, 1.0)
+    sphere = [f for f in p.state_factors if f.sphere_robot is not None]
+    assert [f.name for f in sphere] == ["collision", "self_collision"]
+    try:
+        for f in sphere:
+            f.sphere_robot = None                      # the path before sharing: psi(q) does its own FK
+        alone = evaluate(p, mu, lam, 1.0, rule)
+        g0, H0 = natural_gradient(p, mu, alone, 1.0)
+    finally:
+        for f in sphere:
+            f.sphere_robot = p.robot
+    assert float(shared.costs["self_collision"]) > 1.0 and float(shared.costs["collision"]) > 1.0
+    for k in alone.costs:
+        torch.testing.assert_close(shared.costs[k], alone.costs[k], rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(g1, g0, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(H1.diag, H0.diag, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(H1.lower, H0.lower, rtol=1e-12, atol=1e-12)
+    # and the state cost (GPMP2's cost) with shared centres equals ψ(q) factor by factor
+    x = _folded_mean(p)
+    sc = p.state_cost(x)
+    for f in p.state_factors:
+        z = p.taps.states(x)[..., : f.rows]
+        ref = (f.psi(z) * p.taps.mask.to(F64)).sum((-1, -2))
+        torch.testing.assert_close(sc[f.name], ref, rtol=1e-12, atol=0)
+    c = p.clearances(x)
+    torch.testing.assert_close(c["obstacle"], p.clearance(x), rtol=0, atol=0)
+    torch.testing.assert_close(c["self"], p.self_clearance(x), rtol=0, atol=0)
+
+
+def test_centres_computed_once_per_chunk(wam_desk):
+    """One sphere_centers call per node chunk for both sphere factors (was one per factor)."""
+    import copy
+    p = copy.copy(wam_desk)
+    counting = CountingRobot(p.robot)
+    p.obstacle = copy.copy(p.obstacle)
+    p.obstacle.sphere_robot = p.obstacle.robot = counting
+    sc = copy.copy(p.self_collision_factor)
+    sc.sphere_robot = sc.robot = counting
+    p.state_factors = [p.obstacle if f is wam_desk.obstacle else sc if f is wam_desk.self_collision_factor else f
+                       for f in p.state_factors]
+    mu = _folded_mean(p)
+    lam = tg.BlockTridiag.identity(1, p.n_states, p.state_dim, scale=50.0, dtype=F64)
+    evaluate(p, mu, lam, 1.0, default_quadrature(p.dof), chunk_nodes=10 ** 9)
+    assert counting.calls == 1
+    counting.calls = 0
+    p.state_cost(mu)
+    assert counting.calls == 1
+    counting.calls = 0
+    tg.GPMP2().gauss_newton(p, mu)
+    assert counting.calls == 1
+
+
+def test_sphere_centre_jacobian_against_autograd(wam_desk):
+    robot = wam_desk.robot
+    q = torch.randn(5, robot.dof, dtype=F64, generator=torch.Generator().manual_seed(3))
+    c, J = sphere_centers_jacobian(robot, q)
+    torch.testing.assert_close(c, robot.sphere_centers(q), rtol=0, atol=1e-15)
+    ref = torch.autograd.functional.jacobian(lambda v: robot.sphere_centers(v), q)   # (5, S, 3, 5, n)
+    ref = torch.stack([ref[m, :, :, m] for m in range(5)])
+    torch.testing.assert_close(J, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_analytic_residual_jacobians_against_autograd(wam_desk):
+    """e and ∂e/∂q of both sphere factors from ∂c/∂q equal reverse-mode autograd (float64), at
+    folded configurations and through the desk, where many hinges are active."""
+    p = wam_desk
+    x = _folded_mean(p)
+    z = p.taps.states(x)[..., : p.dof].reshape(-1, p.dof)
+    c, Jc = sphere_centers_jacobian(p.robot, z)
+    for f in (p.obstacle, p.self_collision_factor):
+        e, J = f.residual_jacobian_from_centers(z, c, Jc)
+        e_ref, J_ref = _residual_jacobian(f, z)
+        assert (e > 0).sum() > 5, f.name
+        torch.testing.assert_close(e, e_ref, rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(J, J_ref, rtol=1e-10, atol=1e-9)
+    # and the assembled Gauss–Newton system is the same
+    g, H = tg.GPMP2().gauss_newton(p, x)
+    from torch_gvimp.factors import assemble
+
+    def generic(f):
+        taps = p.taps_of(f)
+        mask = taps.mask.to(F64)
+        zz = taps.states(x)[..., : f.rows]
+        e, Jz = _residual_jacobian(f, zz.reshape(-1, f.rows))
+        e = e.reshape(*zz.shape[:-1], -1) * mask[..., None]
+        Jz = Jz.reshape(*zz.shape[:-1], -1, f.rows) * mask[..., None, None]
+        return f, (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), Jz.mT @ Jz
+    g0, d0, l0 = assemble(p, x, (generic(f) for f in p.state_factors))
+    torch.testing.assert_close(g, g0, rtol=1e-10, atol=1e-6)
+    torch.testing.assert_close(H.diag, d0, rtol=1e-10, atol=1e-6)
+    torch.testing.assert_close(H.lower, l0, rtol=1e-10, atol=1e-6)
