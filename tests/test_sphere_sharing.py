@@ -150,3 +150,45 @@ def test_analytic_residual_jacobians_against_autograd(wam_desk):
     torch.testing.assert_close(g, g0, rtol=1e-10, atol=1e-6)
     torch.testing.assert_close(H.diag, d0, rtol=1e-10, atol=1e-6)
     torch.testing.assert_close(H.lower, l0, rtol=1e-10, atol=1e-6)
+
+
+# --------------------------------------------------------------- a start that collides with itself
+FOLDED = [0.1, 0.2, -0.1, 3.0, 0.05, 0.3, 0.2]          # elbow at 3 rad: the hand folds onto the shoulder
+
+
+@pytest.fixture(scope="module")
+def folded_plan():
+    scene = tg.scenes.load("wam_desk")
+    robot = tg.robots.load("wam", **scene.robot_kwargs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = tg.Problem(robot, scene.sdf, torch.tensor(FOLDED, dtype=F64), torch.tensor(scene.pairs[0][1], dtype=F64),
+                       **tgd.problem_defaults(robot))
+    r = tgd.plan_with_defaults(p, seeds=2, planner=tg.GVIPlanner(iterations=4),
+                               strategy={"restarts": 3, "map_rescue": True, "polish_iterations": 2},
+                               generator=torch.Generator().manual_seed(0))
+    return p, r
+
+
+def test_self_colliding_start_is_not_boundary_clear(folded_plan):
+    p, r = folded_plan
+    assert bool((p.boundary_clearance()["start"] >= 0).all())            # clear of the desk ...
+    assert float(p.boundary_self_clearance()["start"]) < -0.05            # ... but not of itself
+    assert float(p.boundary_self_clearance()["goal"]) > 0
+    assert p.boundary_clear() is False
+    # no restarts, polish or MAP rescue in vain: one plan stage
+    assert r.report.boundary_clear is False
+    assert [s.stage for s in r.report.stages] == ["plan 0"]
+
+
+def test_cli_summary_reports_self_clearance_apart(folded_plan):
+    from torch_gvimp import cli
+    from torch_gvimp.explore import rank
+    p, r = folded_plan
+    text = cli._own_check_failure(r, r.report.best_index)
+    c = float(p.boundary_self_clearance()["start"])
+    assert f"the start collides with itself (self clearance {c:.3g})" in text
+    assert f"self clearance {r.report.checks[r.report.best_index].self_clearance:.3g}" in text
+    summary = " ".join(cli._summary(r, rank(r), {}, [], 0.1).split())
+    strict = float(p.self_clearance(r.mean[r.report.best_index: r.report.best_index + 1])[0])
+    assert f"clearance {float(r.clearance[r.report.best_index]):.3g}, self clearance {strict:.3g}" in summary

@@ -313,11 +313,39 @@ def _own_check_failure(result, b):
             out.append(f"own-check clearance {c:.3g}")
         if check.limit_violation > float(strat.get("limit_tol", 0.0)):
             out.append(f"a joint {check.limit_violation:.3g} rad outside its limits")
-        if check.self_clearance is not None and check.self_clearance < 0:
-            out.append(f"two of the robot's own spheres {-check.self_clearance:.3g} inside each other")
+        if check.self_clearance is not None:
+            s = check.self_clearance
+            out.append(f"self clearance {s:.3g}" + (f" (two of the robot's own spheres {-s:.3g} inside each other)"
+                                                    if s < 0 else ""))
     if not report.boundary_clear:
-        out.append("the start or the goal itself is in collision, so no plan can pass")
+        out.append(_boundary_failure(result.problem))
     return "; ".join(out) or "see result.report.checks"
+
+
+def _strict_self(result, b):
+    """", self clearance X" of plan b on the problem's strict check, or "" without self-collision."""
+    import torch
+    problem = getattr(result, "problem", None)
+    if getattr(problem, "self_collision_factor", None) is None:
+        return ""
+    with torch.no_grad():
+        c = float(problem.self_clearance(result.mean[b: b + 1].to(problem.dtype))[0])
+    return f", self clearance {c:.3g}"
+
+
+def _boundary_failure(problem):
+    """Which of the start and goal collides, and with what (an obstacle, the robot itself)."""
+    what = []
+    parts = (("is in collision", "clearance", getattr(problem, "boundary_clearance", dict)),
+             ("collides with itself", "self clearance", getattr(problem, "boundary_self_clearance", dict)))
+    for verb, label, get in parts:
+        for name, c in get().items():
+            c = float(c.min())
+            if c < 0:
+                what.append(f"the {name} {verb} ({label} {c:.3g})")
+    if not what:
+        return "the start or the goal itself is in collision, so no plan can pass"
+    return " and ".join(what) + ", so no plan can pass"
 
 
 def _stages_text(result):
@@ -362,13 +390,16 @@ def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
             text = (f"Best plan {b['index']}: FAILED the planner's own collision check (the mean at {cp} GP-interpolated "
                     f"states per segment against the SDF grid and the joint limits): {why}, with "
                     f"{_own_check_failure(result, b['index'])}. "
-                    f"The problem's strict sphere check: clearance {b['clearance']:.3g}")
+                    f"The problem's strict sphere check: clearance {b['clearance']:.3g}{_strict_self(result, b['index'])}")
         else:
-            text = f"Best plan {b['index']}: collision free {_yes(b['collision_free'])} (strict sphere check, clearance {b['clearance']:.3g})"
+            text = (f"Best plan {b['index']}: collision free {_yes(b['collision_free'])} (strict sphere check, clearance "
+                    f"{b['clearance']:.3g}{_strict_self(result, b['index'])})")
             if passed:
-                c = report.checks[b["index"]].clearance
+                chk = report.checks[b["index"]]
+                c, sc = chk.clearance, chk.self_clearance
                 text += (f"; it passed the planner's own check ({cp} GP-interpolated states per segment, joint limits"
-                         + (f", clearance {c:.3g}" if c is not None else "") + ")")
+                         + (f", clearance {c:.3g}" if c is not None else "")
+                         + (f", self clearance {sc:.3g}" if sc is not None else "") + ")")
         if b.get("centre_clear") is not None:
             drop = b.get("collision_drop")
             ok = bool(b.get("centre_clear")) and drop is not None and drop >= 0.9

@@ -255,14 +255,15 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
-        clear = problem.obstacle.clearance(q).amin(-1)
+        centers = problem.robot.sphere_centers(q)               # one FK for both sphere checks
+        clear = problem.obstacle.clearance_from_centers(centers).amin(-1)
         viol = torch.zeros_like(clear)
         limits = getattr(problem.robot, "joint_limits", None)
         if limits is not None:
             lo, hi = (torch.as_tensor(t).to(q) for t in limits)
             viol = torch.maximum(lo - q, q - hi).clamp_min(0).flatten(1).amax(-1)
         self_factor = problem.self_collision_factor
-        selfc = None if self_factor is None else self_factor.clearance(q).flatten(1).amin(-1)
+        selfc = None if self_factor is None else self_factor.clearance_from_centers(centers).flatten(1).amin(-1)
     margin = margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
     passed = (clear >= margin) & (viol <= limit_tol)
     if selfc is not None:
@@ -309,8 +310,8 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     """GVI-MP with the library defaults: K seeds, own dense check, polish, restarts, selection.
 
     Round r = 0, 1, …, ``restarts`` (a round runs only while no seed has passed yet, and only
-    round 0, without polish, when the start or the goal itself collides on the SDF grid: then no
-    plan can pass):
+    round 0, without polish, when the start or the goal itself collides on the SDF grid or with
+    itself, :meth:`~torch_gvimp.Problem.boundary_clear`: then no plan can pass):
 
     1. plan K seeds in one batch (round 0: ``init_mean`` or :func:`torch_gvimp.seeds.for_strategy`, the straight line
        first; later rounds: K fresh seeds, the straight line left out) with ``planner``;
@@ -376,8 +377,9 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         stages.append(Stage(name, (first, first + K), r.iterations, time.perf_counter() - ts, int(check.passed.sum())))
         return r, check
 
-    # with the start or the goal itself in collision no plan can pass the own check: plan once
-    boundary_clear = all(bool((c >= 0).all()) for c in problem.boundary_clearance().values())
+    # with the start or the goal itself in collision (with an obstacle or with the robot itself)
+    # no plan can pass the own check: plan once
+    boundary_clear = problem.boundary_clear()
     rounds_allowed = st.restarts + 1 if boundary_clear else 1
     for rnd in range(rounds_allowed):
         if rnd == 0:

@@ -233,6 +233,25 @@ class Problem:
             return {name: self.obstacle.clearance(s[:, : self.dof])
                     for name, s in (("start", self.start_state), ("goal", self.goal_state))}
 
+    def boundary_self_clearance(self) -> dict:
+        """{"start": (B,), "goal": (B,)} smallest sphere-pair clearance ‖c_i − c_j‖ − r_i − r_j of
+        the start and goal configurations (negative: it collides with itself; +inf without a
+        self-collision factor)."""
+        with torch.no_grad():
+            out = {}
+            for name, s in (("start", self.start_state), ("goal", self.goal_state)):
+                q = s[:, : self.dof]
+                out[name] = (torch.full(q.shape[:1], math.inf, dtype=q.dtype, device=q.device)
+                             if self.self_collision_factor is None else self.self_collision_factor.clearance(q))
+            return out
+
+    def boundary_clear(self) -> bool:
+        """Whether every start and goal is clear of the obstacles (:meth:`boundary_clearance` ≥ 0)
+        and of the robot itself (:meth:`boundary_self_clearance` ≥ 0); when not, no plan can pass
+        the own check."""
+        return all(bool((c >= 0).all()) for part in (self.boundary_clearance(), self.boundary_self_clearance())
+                   for c in part.values())
+
     # ------------------------------------------------------------------ helpers
     def _state(self, name: str, value) -> torch.Tensor:
         return self.check_boundary(self.robot, name, value, dtype=self.dtype, device=self.device)
@@ -261,12 +280,10 @@ class Problem:
                 warnings.warn(f"the {name} configuration is in collision (sphere clearance {c.min().item():.4g}); "
                               "planning anyway", stacklevel=3)
         if self.self_collision_factor is not None:
-            with torch.no_grad():
-                for name, s in (("start", self.start_state), ("goal", self.goal_state)):
-                    c = self.self_collision_factor.clearance(s[:, : self.dof])
-                    if (c < 0).any():
-                        warnings.warn(f"the {name} configuration collides with itself (sphere-pair clearance "
-                                      f"{c.min().item():.4g}); planning anyway", stacklevel=3)
+            for name, c in self.boundary_self_clearance().items():
+                if (c < 0).any():
+                    warnings.warn(f"the {name} configuration collides with itself (sphere-pair clearance "
+                                  f"{c.min().item():.4g}); planning anyway", stacklevel=3)
 
     def _self_collision_factor(self, mode, sigma_self, epsilon_self, srdf, pairs):
         from .robots import self_pairs as sp

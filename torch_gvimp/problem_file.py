@@ -484,6 +484,11 @@ def _boundary_warnings(problem, rname) -> list[str]:
         if c < 0:
             out.append(f"the {name} configuration is in collision (robot {rname!r}: a sphere is {-c:.4g} inside an "
                        "obstacle); planning anyway (collision_free checks the interior states, not the start and goal)")
+    for name, clear in problem.boundary_self_clearance().items():
+        c = float(clear.min())
+        if c < 0:
+            out.append(f"the {name} configuration collides with itself (robot {rname!r}: two of its spheres are "
+                       f"{-c:.4g} inside each other); planning anyway")
     return out
 
 
