@@ -192,3 +192,49 @@ def test_cli_summary_reports_self_clearance_apart(folded_plan):
     summary = " ".join(cli._summary(r, rank(r), {}, [], 0.1).split())
     strict = float(p.self_clearance(r.mean[r.report.best_index: r.report.best_index + 1])[0])
     assert f"clearance {float(r.clearance[r.report.best_index]):.3g}, self clearance {strict:.3g}" in summary
+
+
+# --------------------------------------------------------------- SRDF files: problem settings, shipped WAM
+def test_problem_srdf_is_read_from_the_problem_files_folder(tmp_path, monkeypatch):
+    from torch_gvimp import problem_file
+    from torch_gvimp.robots import self_pairs as sp
+    folder = tmp_path / "task"
+    folder.mkdir()
+    (folder / "mine.srdf").write_text(
+        '<robot name="wam"><disable_collisions link1="wam_dh_2" link2="wam_dh_7" reason="User"/></robot>')
+    (folder / "plan.yaml").write_text(
+        "robot: wam\nscene: wam_desk\nproblem:\n  srdf: mine.srdf\n  n_states: 5\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)                                      # not the file's folder
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        setup = problem_file.load(folder / "plan.yaml")
+    f = setup.problem.self_collision_factor
+    robot = setup.problem.robot
+    want = sp.self_pairs(robot, srdf=folder / "mine.srdf")
+    assert ("wam_dh_2", "wam_dh_7") not in want.link_pairs
+    assert torch.equal(f.pairs, want.pairs)
+    assert f.num_pairs != sp.pairs_for(robot).shape[0]                  # not the default set
+    # a flag's relative path is read from the current folder
+    (elsewhere / "flag.srdf").write_text(
+        '<robot name="wam"><disable_collisions link1="wam_dh_1" link2="wam_dh_7" reason="User"/></robot>')
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        setup = problem_file.load(folder / "plan.yaml", {"problem.srdf": "flag.srdf"})
+    assert torch.equal(setup.problem.self_collision_factor.pairs,
+                       sp.self_pairs(robot, srdf=elsewhere / "flag.srdf").pairs)
+
+
+def test_shipped_wam_srdf_equals_the_run_time_computation():
+    from torch_gvimp.robots import robots_dir
+    from torch_gvimp.robots import self_pairs as sp
+    wam = tg.robots.load("wam")
+    shipped = sp.self_pairs(wam)
+    assert shipped.source == str(robots_dir() / "wam" / "spheres.srdf")   # read, not sampled at run time
+    computed = sp.compute_pairs(wam)
+    assert computed.source.startswith("computed")
+    assert torch.equal(shipped.pairs, computed.pairs)
+    assert set(shipped.link_pairs) == set(computed.link_pairs)
+    assert set(shipped.disabled) == set(computed.disabled)
+    assert shipped.pairs.shape[0] == 47

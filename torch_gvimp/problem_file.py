@@ -275,20 +275,24 @@ def _pick(key, values, labs, over, olabels, default=None):
     return default, key, False
 
 
-def _layered(group, table, layers, values, labs, over, olabels, what, other=None):
+def _layered(group, table, layers, values, labs, over, olabels, what, other=None, paths=(), dirs=(None, None)):
     """kwargs and labels of one settings group ("problem" or "planner"): the default layers, then
-    the file, then the overrides, each value converted by its Setting."""
+    the file, then the overrides, each value converted by its Setting. The settings named in
+    ``paths`` are file paths: relative text is resolved against ``dirs`` = (the file's folder, the
+    overrides' folder), whichever gave it."""
     kw, lab = {}, {}
     for origin, settings in layers:
         kw.update(settings)
         lab.update({k: f"{origin} {group}.{k}" for k in settings})
-    for src, slabels in ((values, labs), (over, olabels)):
+    for (src, slabels), base in zip(((values, labs), (over, olabels)), dirs):
         for k, v in src.items():
             if k.startswith(f"{group}.") and k != "planner.type":
                 name = k.split(".", 1)[1]
                 if name not in table:
                     extra = f" (it is a {other[0]} setting)" if other and name in other[1] else ""
                     V.fail(slabels[k], f"unknown {what} {name!r}{extra}{V.suggest(name, table)}; known: {', '.join(table)}")
+                if name in paths and base and isinstance(v, str) and v.strip().lower() not in ("", "none", "null", "~"):
+                    v = resolve(v.strip(), base)
                 kw[name], lab[name] = v, slabels[k]
     return {k: S.coerce(table[k], v, lab[k]) if k in table else v for k, v in kw.items()}, lab
 
@@ -316,7 +320,7 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
     # settings: checked by their constructors before the scene is built
     layers = defaults.layers(robot, sugg["scene"] if sugg is not None else None)
     p_kw, p_lab = _layered("problem", S.problem_settings(), [(o, p) for o, p, _ in layers], values, labs, over,
-                           olabels, "problem setting")
+                           olabels, "problem setting", paths=S.PROBLEM_PATH_SETTINGS, dirs=(file_dir, over_dir))
     try:
         Problem.check_settings(**p_kw)
     except SettingError as err:

@@ -21,7 +21,7 @@ import yaml
 from ..checks import SettingError
 from . import values as V
 
-__all__ = ["Setting", "settings_of", "coerce", "relabel", "problem_settings", "gvi_settings", "gpmp2_settings",
+__all__ = ["Setting", "settings_of", "coerce", "relabel", "PROBLEM_PATH_SETTINGS", "problem_settings", "gvi_settings", "gpmp2_settings",
            "strategy_settings", "urdf_options"]
 
 
@@ -104,6 +104,11 @@ def relabel(err: SettingError, labels: dict, fallback: str):
     """Raise ``err`` again as a ValueError whose message names where the bad value came from
     (``labels[err.name]``, else ``fallback``)."""
     raise ValueError(err.render(labels.get(err.name, fallback))) from None
+
+
+#: ``problem:`` settings that are file paths: a relative one is read from the folder of the file
+#: that gives it (a flag's: the current folder), like the robot's ``config.robots.PATH_OPTIONS``
+PROBLEM_PATH_SETTINGS = ("srdf",)
 
 
 def problem_settings() -> dict[str, Setting]:
