@@ -22,12 +22,24 @@ def assemble(problem, x, terms):
         problem: the Problem (its linear factors and :meth:`~torch_gvimp.Problem.taps_of`).
         x: (B, N, D) where the linear factors' gradient is taken.
         terms: iterable of (factor, g_z (B, N−1, J, r), H_z (B, N−1, J, r, r)), one per state
-            factor (inactive taps already zero); consumed lazily, in order.
+            factor (inactive taps already zero); terms of factors at the same taps and rows are summed
+            before they are scattered.
     """
     diag, lower = problem.prior_precision(x.shape[0])
     g = problem.prior_gradient(x)
     lower = lower.clone()
+    # factors at the same taps and rows are summed per tap first (M_tᵀ (H_a + H_b) M_t), so each
+    # tap set is scattered once (the obstacle, joint-limit and self-collision factors share theirs)
+    pending: dict = {}
     for factor, gz, Hz in terms:
-        gf, df, lf = problem.taps_of(factor).scatter(gz, Hz, factor.rows)
+        taps = problem.taps_of(factor)
+        key = (id(taps), factor.rows)
+        if key in pending:
+            _, _, g0, H0 = pending[key]
+            pending[key] = (taps, factor.rows, g0 + gz, H0 + Hz)
+        else:
+            pending[key] = (taps, factor.rows, gz, Hz)          # taps held: its id stays unique
+    for taps, rows, gz, Hz in pending.values():
+        gf, df, lf = taps.scatter(gz, Hz, rows)
         g, diag, lower = g + gf, diag + df, lower + lf
     return g, diag, lower
