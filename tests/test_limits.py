@@ -26,12 +26,13 @@ def bowed_wam_problem(planner_margin=0.05):
 def test_limit_factor_residuals():
     f = JointLimitFactor([-1.0, -2.0], [1.0, float("inf")], margin=0.1, sigma=0.25)
     q = torch.tensor([[0.0, 5.0], [1.2, -2.5], [-0.95, 0.0]], dtype=f64)
-    e = f.residual(q)
-    expected = torch.tensor([[0.0, 0.0], [0.3, 0.6], [0.05, 0.0]], dtype=f64) / 0.5
-    assert torch.allclose(e, expected)
+    e = f.error(q)
+    expected = torch.tensor([[0.0, 0.0], [0.3, 0.6], [0.05, 0.0]], dtype=f64)
+    assert torch.allclose(e, expected) and f.weight == 1 / 0.25
+    assert torch.allclose(f.psi(q), 0.5 * expected.square().sum(-1) / 0.25)
     v = VelocityLimitFactor(2, 1.5, sigma=0.04)
     x = torch.tensor([[0.0, 0.0, 2.0, -1.0], [0.0, 0.0, -3.0, 1.5]], dtype=f64)
-    assert torch.allclose(v.residual(x), torch.tensor([[0.5, 0.0], [1.5, 0.0]], dtype=f64) / 0.2)
+    assert torch.allclose(v.error(x), torch.tensor([[0.5, 0.0], [1.5, 0.0]], dtype=f64)) and v.weight == 1 / 0.04
 
 
 def test_closed_form_limit_expectation_matches_integration_and_its_own_derivatives():

@@ -48,7 +48,9 @@ def test_hinge_values_by_hand():
     torch.testing.assert_close(h, torch.tensor([0.3, 0.1, 0.0], dtype=F64))
     torch.testing.assert_close(f.psi(q), 0.5 * h.square() / 0.5)
     torch.testing.assert_close(f.clearance(q), torch.tensor([-0.2, 0.0, 0.5], dtype=F64))
-    torch.testing.assert_close(f.residual(q)[:, 0], h / math.sqrt(0.5))
+    torch.testing.assert_close(f.error(q)[:, 0], h)                   # the weight stays apart
+    assert f.weight == 1 / 0.5
+    torch.testing.assert_close(f.psi(q), 0.5 * f.weight * f.error(q).square().sum(-1))
 
 
 def test_gradcheck_wam_float64(wam):
@@ -59,7 +61,7 @@ def test_gradcheck_wam_float64(wam):
     assert (f.hinge(q) > 0).sum() > 3
     q.requires_grad_(True)
     assert torch.autograd.gradcheck(f.psi, (q,), eps=1e-6, atol=1e-5)
-    assert torch.autograd.gradcheck(f.residual, (q,), eps=1e-6, atol=1e-5)
+    assert torch.autograd.gradcheck(f.error, (q,), eps=1e-6, atol=1e-5)
 
 
 def test_coincident_centres_have_a_finite_gradient():

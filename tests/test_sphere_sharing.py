@@ -121,7 +121,7 @@ def test_sphere_centre_jacobian_against_autograd(wam_desk):
     torch.testing.assert_close(J, ref, rtol=1e-12, atol=1e-12)
 
 
-def test_analytic_residual_jacobians_against_autograd(wam_desk):
+def test_analytic_error_jacobians_against_autograd(wam_desk):
     """e and ∂e/∂q of both sphere factors from ∂c/∂q equal reverse-mode autograd (float64), at
     folded configurations and through the desk, where many hinges are active."""
     p = wam_desk
@@ -129,7 +129,7 @@ def test_analytic_residual_jacobians_against_autograd(wam_desk):
     z = p.taps.states(x)[..., : p.dof].reshape(-1, p.dof)
     c, Jc = sphere_centers_jacobian(p.robot, z)
     for f in (p.obstacle, p.self_collision_factor):
-        e, J = f.residual_jacobian_from_centers(z, c, Jc)
+        e, J = f.error_jacobian_from_centers(z, c, Jc)
         e_ref, J_ref = _residual_jacobian(f, z)
         assert (e > 0).sum() > 5, f.name
         torch.testing.assert_close(e, e_ref, rtol=1e-12, atol=1e-12)
@@ -145,7 +145,8 @@ def test_analytic_residual_jacobians_against_autograd(wam_desk):
         e, Jz = _residual_jacobian(f, zz.reshape(-1, f.rows))
         e = e.reshape(*zz.shape[:-1], -1) * mask[..., None]
         Jz = Jz.reshape(*zz.shape[:-1], -1, f.rows) * mask[..., None, None]
-        return f, (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), Jz.mT @ Jz
+        W = float(f.weight)
+        return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
     g0, d0, l0 = assemble(p, x, (generic(f) for f in p.state_factors))
     torch.testing.assert_close(g, g0, rtol=1e-10, atol=1e-6)
     torch.testing.assert_close(H.diag, d0, rtol=1e-10, atol=1e-6)

@@ -50,10 +50,16 @@ class JointLimitFactor(StateFactor):
         self.lower, self.upper, self.margin, self.sigma = lower, upper, margin, sigma
         self.rows = lower.shape[0]
 
-    def residual(self, q: torch.Tensor) -> torch.Tensor:
+    @property
+    def weight(self):
+        """W = 1/σ_lim of ψ = ½ W ‖e‖²."""
+        return 1.0 / self.sigma
+
+    def error(self, q: torch.Tensor) -> torch.Tensor:
+        """e(q) = relu(lower + margin − q) + relu(q − upper + margin), unweighted: (..., n) → (..., n)."""
         # where a limit is infinite the hinge is identically zero (its finite stand-in, see _bounds)
         lo, hi, _ = self._bounds(q)
-        return (torch.relu(lo - q) + torch.relu(q - hi)) / self.sigma ** 0.5
+        return torch.relu(lo - q) + torch.relu(q - hi)
 
     closed_form = True
 
@@ -108,6 +114,12 @@ class VelocityLimitFactor(StateFactor):
         self.n, self.max_velocity, self.sigma = n, v, sigma
         self.rows = 2 * n
 
-    def residual(self, x: torch.Tensor) -> torch.Tensor:
+    @property
+    def weight(self):
+        """W = 1/σ_vel of ψ = ½ W ‖e‖²."""
+        return 1.0 / self.sigma
+
+    def error(self, x: torch.Tensor) -> torch.Tensor:
+        """e(x) = relu(|q̇| − v_max), unweighted: (..., 2n) → (..., n)."""
         qd = x[..., self.n:]
-        return torch.relu(qd.abs() - self.max_velocity.to(x)) / self.sigma ** 0.5
+        return torch.relu(qd.abs() - self.max_velocity.to(x))

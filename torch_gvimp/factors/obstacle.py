@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["StateFactor", "ObstacleFactor", "sphere_centers_jacobian"]
+__all__ = ["StateFactor", "SphereHingeFactor", "ObstacleFactor", "sphere_centers_jacobian"]
 
 
 class StateFactor:
@@ -23,11 +23,13 @@ class StateFactor:
     - ``quadrature``: a rule of its own, or None for the planner's;
     - :meth:`taps_for`: the :class:`~torch_gvimp.factors.Taps` it is evaluated at, or None for the
       problem's;
-    - :meth:`psi` (GVI) and :meth:`residual` (GPMP2's Gauss–Newton, with ψ = ½‖e‖²).
+    - :meth:`psi` (GVI) and, for least-squares factors, the unweighted error :meth:`error` and its
+      :attr:`weight` W, ψ = ½ W ‖e‖² (GPMP2's Gauss–Newton forms JᵀW e and JᵀW J; the weight stays
+      apart from the residual, so σ can be learned or changed without touching e).
 
     Sphere factors (obstacle, self-collision) read q only through the robot's sphere centres
     c(q). They declare ``sphere_robot`` (the robot whose ``sphere_centers`` they read) and
-    :meth:`psi_from_centers` / :meth:`residual_jacobian_from_centers`; a solver then computes the
+    :meth:`psi_from_centers` / :meth:`error_jacobian_from_centers`; a solver then computes the
     centres (and their Jacobian ∂c/∂q) once per set of nodes for every factor of the same robot
     (:func:`sphere_centers_jacobian`), and each factor keeps its own cost name and its own
     moments. ``psi(q)`` must equal ``psi_from_centers(q, robot.sphere_centers(q))``.
@@ -50,22 +52,25 @@ class StateFactor:
         mean (..., r), cov (..., r, r); only for factors with ``closed_form = True``."""
         raise NotImplementedError(f"{type(self).__name__} has no closed-form Gaussian expectation")
 
-    def psi(self, z: torch.Tensor) -> torch.Tensor:
-        """Cost ψ(z): (..., rows) → (...,)."""
-        return 0.5 * self.residual(z).square().sum(-1)
+    #: W of ψ = ½ W ‖e(z)‖² (a float or 0-d tensor; 1 unless a factor says otherwise)
+    weight = 1.0
 
-    def residual(self, z: torch.Tensor) -> torch.Tensor:  # pragma: no cover - interface
-        """Weighted residual e(z) with ψ = ½‖e‖²: (..., rows) → (..., r)."""
-        raise NotImplementedError(f"{type(self).__name__} defines ψ directly and has no residual form")
+    def psi(self, z: torch.Tensor) -> torch.Tensor:
+        """Cost ψ(z) = ½ W ‖e(z)‖²: (..., rows) → (...,)."""
+        return 0.5 * self.weight * self.error(z).square().sum(-1)
+
+    def error(self, z: torch.Tensor) -> torch.Tensor:  # pragma: no cover - interface
+        """Unweighted error e(z) with ψ = ½ W ‖e‖²: (..., rows) → (..., r)."""
+        raise NotImplementedError(f"{type(self).__name__} defines ψ directly and has no least-squares form")
 
     def psi_from_centers(self, z: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
         """ψ(z) from z (..., rows) and the centres c(z) (..., S, d) of ``sphere_robot`` → (...,);
         only for factors with a ``sphere_robot``."""
         raise NotImplementedError(f"{type(self).__name__} does not read sphere centres")
 
-    def residual_jacobian_from_centers(self, z: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
-        """e(z) (M, r) and ∂e/∂z (M, r, rows) from z (M, rows), the centres c (M, S, d) and their
-        Jacobian ∂c/∂q (M, S, d, n); only for factors with a ``sphere_robot``."""
+    def error_jacobian_from_centers(self, z: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
+        """e(z) (M, r) and ∂e/∂z (M, r, rows) (unweighted) from z (M, rows), the centres c (M, S, d)
+        and their Jacobian ∂c/∂q (M, S, d, n); only for factors with a ``sphere_robot``."""
         raise NotImplementedError(f"{type(self).__name__} does not read sphere centres")
 
 
@@ -87,7 +92,80 @@ def sphere_centers_jacobian(robot, q: torch.Tensor):
     return value[0], dc.permute(1, 2, 3, 0)
 
 
-class ObstacleFactor(StateFactor):
+class SphereHingeFactor(StateFactor):
+    """A hinge on distances d(c) read off the robot's sphere centres: the obstacle and
+    self-collision factors.
+
+    h(q) = max(0, ε − d(c(q))),   ψ(q) = ½ hᵀ h / σ,   W = 1/σ (kept apart: e = h).
+
+    A subclass gives :meth:`signed_distance_from_centers` (d, negative inside), its Jacobian
+    :meth:`_distance_jacobian`, and ``sigma`` (σ); everything else is shared.
+    """
+
+    robot = None
+    epsilon = 0.0
+
+    @property
+    def sigma(self):  # pragma: no cover - interface
+        """σ of ψ = ½ Σ h² / σ (float or 0-d tensor)."""
+        raise NotImplementedError
+
+    @property
+    def weight(self):
+        """W = 1/σ."""
+        return 1.0 / self.sigma
+
+    def signed_distance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:  # pragma: no cover
+        """d from the centres (..., S, d) → (..., K), K the factor's hinge count."""
+        raise NotImplementedError
+
+    def _distance_jacobian(self, centers: torch.Tensor, jac: torch.Tensor):  # pragma: no cover
+        """(d (M, K), ∂d/∂q (M, K, n)) from the centres (M, S, d) and ∂c/∂q (M, S, d, n)."""
+        raise NotImplementedError
+
+    def signed_distance(self, q: torch.Tensor) -> torch.Tensor:
+        """d(c(q)): (..., n) → (..., K)."""
+        return self.signed_distance_from_centers(self.robot.sphere_centers(q))
+
+    def hinge_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """h from sphere centres (..., S, d) → (..., K)."""
+        return torch.relu(self.epsilon - self.signed_distance_from_centers(centers))
+
+    def hinge(self, q: torch.Tensor) -> torch.Tensor:
+        """h(q): (..., n) → (..., K)."""
+        return self.hinge_from_centers(self.robot.sphere_centers(q))
+
+    def error(self, q: torch.Tensor) -> torch.Tensor:
+        """e(q) = h(q) (unweighted; ψ = ½ W ‖e‖²): (..., n) → (..., K)."""
+        return self.hinge(q)
+
+    def psi_from_centers(self, q: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
+        """ψ = ½ Σ h² / σ from the centres (..., S, d) → (...,)."""
+        return 0.5 * self.hinge_from_centers(centers).square().sum(-1) / self.sigma
+
+    def psi(self, q: torch.Tensor) -> torch.Tensor:
+        return self.psi_from_centers(q, self.robot.sphere_centers(q))
+
+    def error_jacobian_from_centers(self, q: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
+        """e = h (M, K) and ∂e/∂q = −[h > 0] ∂d/∂q (M, K, n) from the centres (M, S, d) and
+        ∂c/∂q (M, S, d, n)."""
+        d, dd = self._distance_jacobian(centers, jac)
+        h = torch.relu(self.epsilon - d)
+        return h, -dd * (h > 0).to(q.dtype).unsqueeze(-1)
+
+    def clearance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
+        """Smallest clearance min d from the centres (..., S, d) → (...,) (+inf without hinges)."""
+        d = self.signed_distance_from_centers(centers)
+        if d.shape[-1] == 0:
+            return torch.full(d.shape[:-1], float("inf"), dtype=d.dtype, device=d.device)
+        return d.amin(-1)
+
+    def clearance(self, q: torch.Tensor) -> torch.Tensor:
+        """Smallest clearance min d(c(q)): (..., n) → (...,); negative means collision."""
+        return self.clearance_from_centers(self.robot.sphere_centers(q))
+
+
+class ObstacleFactor(SphereHingeFactor):
     """Hinge loss of the robot's collision spheres against an SDF.
 
     h_j(q) = max(0, ε + r_j − sdf(c_j(q))),   ψ(q) = ½ h(q)ᵀ Σ_obs⁻¹ h(q),  Σ_obs = σ_obs·I.
@@ -107,52 +185,21 @@ class ObstacleFactor(StateFactor):
         self.rows = robot.dof
         self.sphere_robot = robot
 
+    @property
+    def sigma(self):
+        return self.sigma_obs
+
     def signed_distance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
         """sdf(c_j) − r_j of every sphere: centers (..., S, d) → (..., S)."""
         return self.sdf(centers) - self.robot.sphere_radii(centers)
 
-    def signed_distance(self, q: torch.Tensor) -> torch.Tensor:
-        """sdf(c_j(q)) − r_j of every sphere: q (..., n) → (..., S)."""
-        return self.signed_distance_from_centers(self.robot.sphere_centers(q))
-
-    def hinge_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
-        """h from sphere centres (..., S, d) → (..., S)."""
-        return torch.relu(self.epsilon - self.signed_distance_from_centers(centers))
-
-    def hinge(self, q: torch.Tensor) -> torch.Tensor:
-        """h(q): (..., n) → (..., S)."""
-        return self.hinge_from_centers(self.robot.sphere_centers(q))
-
-    def residual(self, q: torch.Tensor) -> torch.Tensor:
-        return self.hinge(q) / torch.as_tensor(self.sigma_obs, dtype=q.dtype, device=q.device).sqrt()
-
-    def psi_from_centers(self, q: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
-        """ψ = ½ Σ_j h_j² / σ_obs from the centres (..., S, d) → (...,)."""
-        return 0.5 * self.hinge_from_centers(centers).square().sum(-1) / self.sigma_obs
-
-    def psi(self, q: torch.Tensor) -> torch.Tensor:
-        return self.psi_from_centers(q, self.robot.sphere_centers(q))
-
-    def residual_jacobian_from_centers(self, q: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
-        """e_j = h_j / √σ_obs (M, S) and ∂e_j/∂q = −[h_j > 0] ∇sdf(c_j)ᵀ ∂c_j/∂q / √σ_obs (M, S, n)
-        from the centres (M, S, d) and ∂c/∂q (M, S, d, n); ∇sdf by one reverse pass (the points
-        are independent)."""
+    def _distance_jacobian(self, centers: torch.Tensor, jac: torch.Tensor):
+        """d_j = sdf(c_j) − r_j and ∂d_j/∂q = ∇sdf(c_j)ᵀ ∂c_j/∂q; ∇sdf by one reverse pass (the
+        points are independent)."""
         c = centers.detach().requires_grad_(True)
         with torch.enable_grad():
             d = self.sdf(c)
             grad = torch.autograd.grad(d.sum(), c, allow_unused=True)[0]
         if grad is None:
             grad = torch.zeros_like(c)
-        scale = torch.as_tensor(self.sigma_obs, dtype=q.dtype, device=q.device).sqrt()
-        h = torch.relu(self.epsilon - (d.detach() - self.robot.sphere_radii(centers)))
-        active = (h > 0).to(q.dtype)
-        J = -(grad.unsqueeze(-2) @ jac).squeeze(-2) * (active / scale).unsqueeze(-1)
-        return h / scale, J
-
-    def clearance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
-        """Smallest sphere clearance from the centres (..., S, d) → (...,)."""
-        return self.signed_distance_from_centers(centers).amin(-1)
-
-    def clearance(self, q: torch.Tensor) -> torch.Tensor:
-        """Smallest sphere clearance sdf(c_j) − r_j: (..., n) → (...,); negative means collision."""
-        return self.clearance_from_centers(self.robot.sphere_centers(q))
+        return d.detach() - self.robot.sphere_radii(centers), (grad.unsqueeze(-2) @ jac).squeeze(-2)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import torch
 
-from .obstacle import StateFactor
+from .obstacle import SphereHingeFactor
 
 __all__ = ["SelfCollisionFactor", "pair_distance"]
 
@@ -35,7 +35,7 @@ def pair_distance(centers: torch.Tensor, difference: torch.Tensor) -> torch.Tens
     return dist.reshape(*lead, -1)
 
 
-class SelfCollisionFactor(StateFactor):
+class SelfCollisionFactor(SphereHingeFactor):
     """Hinge loss of the robot's sphere pairs against each other.
 
     h_p(q) = max(0, ε_self + r_i + r_j − ‖c_i(q) − c_j(q)‖),   ψ(q) = ½ h(q)ᵀ Σ_self⁻¹ h(q),
@@ -101,42 +101,20 @@ class SelfCollisionFactor(StateFactor):
             c = self._cache[key] = (self.difference.to(dtype=like.dtype, device=like.device), rsum)
         return c
 
+    @property
+    def sigma(self):
+        return self.sigma_self
+
     def signed_distance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
         """‖c_i − c_j‖ − r_i − r_j of every pair: centers (..., S, d) → (..., P)."""
         diff, rsum = self._consts(centers)
         return pair_distance(centers, diff) - rsum
 
-    def signed_distance(self, q: torch.Tensor) -> torch.Tensor:
-        """‖c_i(q) − c_j(q)‖ − r_i − r_j of every pair: q (..., n) → (..., P)."""
-        return self.signed_distance_from_centers(self.robot.sphere_centers(q))
-
-    def hinge_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
-        """h from sphere centres (..., S, d) → (..., P) (for callers that already have the centres)."""
-        return torch.relu(self.epsilon - self.signed_distance_from_centers(centers))
-
-    def hinge(self, q: torch.Tensor) -> torch.Tensor:
-        """h(q): (..., n) → (..., P)."""
-        return self.hinge_from_centers(self.robot.sphere_centers(q))
-
-    def residual(self, q: torch.Tensor) -> torch.Tensor:
-        """e(q) = h(q) / √σ_self: (..., n) → (..., P)."""
-        return self.hinge(q) / torch.as_tensor(self.sigma_self, dtype=q.dtype, device=q.device).sqrt()
-
-    def psi_from_centers(self, q: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
-        """ψ = ½ Σ_p h_p² / σ_self from the centres (..., S, d) → (...,)."""
-        return 0.5 * self.hinge_from_centers(centers).square().sum(-1) / self.sigma_self
-
-    def psi(self, q: torch.Tensor) -> torch.Tensor:
-        """ψ(q) = ½ Σ_p h_p(q)² / σ_self: (..., n) → (...,)."""
-        return self.psi_from_centers(q, self.robot.sphere_centers(q))
-
-    def residual_jacobian_from_centers(self, q: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
-        """e_p = h_p / √σ_self (M, P) and ∂e_p/∂q = −[h_p > 0] u_pᵀ (∂c_i/∂q − ∂c_j/∂q) / √σ_self
-        (M, P, n), u_p = (c_i − c_j) / ‖c_i − c_j‖ (0 where the centres coincide, as the
-        autograd of :func:`pair_distance`), from the centres (M, S, d) and ∂c/∂q (M, S, d, n)."""
+    def _distance_jacobian(self, centers: torch.Tensor, jac: torch.Tensor):
+        """d_p = ‖c_i − c_j‖ − r_i − r_j (M, P) and ∂d_p/∂q = u_pᵀ (∂c_i/∂q − ∂c_j/∂q) (M, P, n),
+        u_p = (c_i − c_j) / ‖c_i − c_j‖ (0 where the centres coincide, as the autograd of
+        :func:`pair_distance`), from the centres (M, S, d) and ∂c/∂q (M, S, d, n)."""
         diff_m, rsum = self._consts(centers)
-        M, S, d = centers.shape
-        n = jac.shape[-1]
         delta = centers.permute(0, 2, 1) @ diff_m                       # (M, d, P) c_i − c_j
         sq = delta.square().sum(1)                                      # (M, P)
         tiny = torch.finfo(sq.dtype).tiny
@@ -144,23 +122,4 @@ class SelfCollisionFactor(StateFactor):
         u = torch.where(sq > tiny, 1.0 / dist, torch.zeros_like(dist)).unsqueeze(1) * delta   # (M, d, P)
         jdelta = (jac.permute(0, 2, 3, 1) @ diff_m)                     # (M, d, n, P) ∂(c_i − c_j)/∂q
         ddist = (u.unsqueeze(2) * jdelta).sum(1)                        # (M, n, P)
-        scale = torch.as_tensor(self.sigma_self, dtype=q.dtype, device=q.device).sqrt()
-        h = self.hinge_from_centers(centers)                            # as residual() computes it
-        active = (h > 0).to(q.dtype)
-        J = -(ddist.mT) * (active / scale).unsqueeze(-1)                # (M, P, n)
-        return h / scale, J
-
-    def clearance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
-        """Smallest pair clearance from the centres (..., S, d) → (...,) (+inf without pairs)."""
-        d = self.signed_distance_from_centers(centers)
-        if d.shape[-1] == 0:
-            return torch.full(d.shape[:-1], float("inf"), dtype=d.dtype, device=d.device)
-        return d.amin(-1)
-
-    def clearance(self, q: torch.Tensor) -> torch.Tensor:
-        """Smallest pair clearance ‖c_i − c_j‖ − r_i − r_j: (..., n) → (...,); negative means the
-        robot collides with itself (+inf when no pair is checked)."""
-        d = self.signed_distance(q)
-        if d.shape[-1] == 0:
-            return torch.full(d.shape[:-1], float("inf"), dtype=d.dtype, device=d.device)
-        return d.amin(-1)
+        return dist - rsum, ddist.mT

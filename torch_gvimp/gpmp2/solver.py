@@ -40,13 +40,13 @@ def map_cost(problem, x: torch.Tensor) -> dict:
 
 
 def _residual_jacobian(factor, z: torch.Tensor):
-    """e(z) (M, r) and J = ∂e/∂z (M, r, rows) for z (M, rows), each row independent.
+    """The unweighted error e(z) (M, r) and J = ∂e/∂z (M, r, rows) for z (M, rows), each row independent.
 
     Uses one reverse pass per residual component, summed over the M independent taps (the
     Jacobian of a sum over independent rows is the stack of row Jacobians)."""
     z = z.detach().requires_grad_(True)
     with torch.enable_grad():
-        e = factor.residual(z)                                     # (M, r)
+        e = factor.error(z)                                        # (M, r)
         r = e.shape[-1]
         eye = torch.eye(r, dtype=z.dtype, device=z.device)
         grads = torch.autograd.grad(e, z, grad_outputs=eye[:, None, :].expand(r, *e.shape).contiguous(),
@@ -57,7 +57,8 @@ def _residual_jacobian(factor, z: torch.Tensor):
 
 
 def _gauss_newton_terms(problem, f, x, centers=None):
-    """(factor, Jᵀe (B, N−1, J, r), JᵀJ (B, N−1, J, r, r)) of a least-squares state factor at its taps.
+    """(factor, JᵀW e (B, N−1, J, r), JᵀW J (B, N−1, J, r, r)) of a least-squares state factor at
+    its taps, ψ = ½ W ‖e‖² (the factor's ``error`` and ``weight``).
 
     centers: a dict shared by the factors of one call, holding for each ``sphere_robot`` (keyed
     on (robot, taps, rows)) its centres and their Jacobian at these taps, computed on first use."""
@@ -72,12 +73,13 @@ def _gauss_newton_terms(problem, f, x, centers=None):
         if key not in cache:
             cache[key] = (taps,) + sphere_centers_jacobian(f.sphere_robot, zf)   # taps kept alive with its id
         _, c, jc = cache[key]
-        e, Jz = f.residual_jacobian_from_centers(zf, c, jc)
+        e, Jz = f.error_jacobian_from_centers(zf, c, jc)
     else:
         e, Jz = _residual_jacobian(f, zf)
     e = e.reshape(*shape, -1) * mask[..., None]
     Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
-    return f, (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), Jz.mT @ Jz
+    W = torch.as_tensor(f.weight, dtype=x.dtype, device=x.device)
+    return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
 
 
 @dataclass

@@ -176,7 +176,7 @@ class CallableFactor(_CustomBase):
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return self.psi(z)
 
-    def residual(self, z: torch.Tensor) -> torch.Tensor:
+    def error(self, z: torch.Tensor) -> torch.Tensor:
         return self._residual(z, lead=z.shape[:-1])
 
     def taps_for(self, problem) -> Taps:
@@ -249,7 +249,7 @@ class PairFactor(_CustomBase):
     def forward(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         return self.psi(torch.cat([a, b], -1))
 
-    def residual(self, z: torch.Tensor) -> torch.Tensor:
+    def error(self, z: torch.Tensor) -> torch.Tensor:
         a, b = self._split(z)
         return self._residual(a, b, lead=z.shape[:-1])
 
