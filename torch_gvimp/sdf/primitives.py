@@ -274,40 +274,35 @@ class Sphere(_Posed):
 
 
 @dataclass(frozen=True)
-class Cylinder(_Posed):
+class _RadiusLength(_Posed):
+    """A primitive of a ``radius`` and a ``length`` along the z axis of its pose (cylinder, capsule)."""
+
+    radius: float
+    length: float
+    position: tuple = (0.0, 0.0, 0.0)
+    rotation: tuple = field(default=None)
+
+    def __post_init__(self):
+        self._set_pose()
+        object.__setattr__(self, "radius", _positive(self.radius, "radius", type(self).__name__))
+        object.__setattr__(self, "length", _positive(self.length, "length", type(self).__name__))
+
+
+@dataclass(frozen=True)
+class Cylinder(_RadiusLength):
     """Solid cylinder of ``radius`` and ``length`` along the z axis of its pose, centred on ``position``.
 
     ``sdf = ‖max(q, 0)‖ + min(max(q₁, q₂), 0)``, ``q = (ρ − radius, |z| − length/2)``.
     """
 
-    radius: float
-    length: float
-    position: tuple = (0.0, 0.0, 0.0)
-    rotation: tuple = field(default=None)
-
-    def __post_init__(self):
-        self._set_pose()
-        object.__setattr__(self, "radius", _positive(self.radius, "radius", "Cylinder"))
-        object.__setattr__(self, "length", _positive(self.length, "length", "Cylinder"))
-
 
 @dataclass(frozen=True)
-class Capsule(_Posed):
+class Capsule(_RadiusLength):
     """Points within ``radius`` of the segment of ``length`` along the z axis of its pose, centred.
 
     Its total extent along z is ``length + 2 radius``.
     ``sdf = ‖(x, y, z − clamp(z, −length/2, length/2))‖ − radius`` in local coordinates.
     """
-
-    radius: float
-    length: float
-    position: tuple = (0.0, 0.0, 0.0)
-    rotation: tuple = field(default=None)
-
-    def __post_init__(self):
-        self._set_pose()
-        object.__setattr__(self, "radius", _positive(self.radius, "radius", "Capsule"))
-        object.__setattr__(self, "length", _positive(self.length, "length", "Capsule"))
 
 
 @dataclass(frozen=True)
