@@ -68,6 +68,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))      # this checkout's torch_gvimp, not an installed one
 import benchmark_scenes as bs  # noqa: E402
 
 from torch_gvimp.judge import (Obstacle, gp_interpolate, hermite_smoothness, linear_interpolate,  # noqa: E402

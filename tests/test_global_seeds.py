@@ -57,9 +57,9 @@ def test_discretise_edges_steps_at_most_the_resolution_and_end_on_b():
 def test_local_seeds_fail_in_the_maze(maze):
     """The scene is one local seeds do not solve: straight line, GP bridges and via-points all
     end in the walls with the point defaults."""
-    x0 = tgd.initial_seeds(maze, 4, torch.Generator().manual_seed(0))
+    x0 = tg.seeds.for_strategy(maze, 4, torch.Generator().manual_seed(0), tgd.strategy_defaults(maze.robot))
     r = tg.GVIPlanner(**tgd.planner_defaults(maze.robot)).solve(maze, init_mean=x0)
-    assert not bool(tgd.own_check(maze, r.mean)[2].any())
+    assert not bool(tgd.own_check(maze, r.mean).passed.any())
     line = edge_configurations(maze.straight_line()[0, :, :2], 0.1)
     assert float(exact_clearance(line).min()) < 0
 
@@ -127,7 +127,7 @@ def test_gvi_from_global_seeds_is_collision_free_where_the_straight_line_is_not(
     assert float(exact_clearance(dense(line)).amin()) < 0
     clear = exact_clearance(dense(seeded)).flatten(1).amin(-1)
     assert bool((clear >= 0).any()), clear
-    assert bool(tgd.own_check(maze, seeded.mean)[2].any())
+    assert bool(tgd.own_check(maze, seeded.mean).passed.any())
 
 
 def test_validity_tolerates_a_tight_goal_but_never_deeper(maze):
@@ -176,7 +176,7 @@ def test_sphere_validity_checks_limits_and_self_collision():
     q = torch.tensor([[0.0, 0.0], [0.0, 3.1], [0.0, 1.0]], dtype=torch.float64)
     v = sphere_validity(p)
     assert v(q).tolist() == [True, True, True]                   # no self-collision factor on this problem
-    p.self_collision = TipBase()
+    p.self_collision_factor = TipBase()
     v = sphere_validity(p)
     assert v(q).tolist() == [True, False, True]                  # folded back: the tip sits on the base
     lim = robot.joint_limits
@@ -209,8 +209,8 @@ def test_wam_shelf_rrt_seed_then_gvi_gives_a_clear_plan(wam_shelf):
                        - robot.sphere_radii(x)).amin(-1).flatten(1).amin(-1)
     assert float(exact(m[:1]).min()) > 0                    # the RRT mean itself is clear
     r = tgd.plan_with_defaults(p, init_mean=m, strategy=dict(restarts=0, map_rescue=False))
-    best = r.mean[r.settings["best_index"]][None]
-    assert r.settings["passed"]
+    best = r.mean[r.report.best_index][None]
+    assert r.report.passed
     assert float(exact(best)[0]) >= 0
 
 

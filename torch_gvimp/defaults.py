@@ -82,6 +82,23 @@ class Strategy:
             of all, the plain ``PlanResult.best()``; for the ablation).
         keep_inside_limits: pull every initial seed inside the joint limits
             (:func:`torch_gvimp.seeds.inside_limits`).
+        global_seeds: when round 0 (plan and polish) has no passing seed, seed a round from
+            collision-free paths of a batched RRT-Connect on the planner's own sphere model
+            (:func:`torch_gvimp.seeding.global_seed_means`) before the restarts; the RRT means
+            themselves are own-checked as a last candidate of that round.
+        global_budget: seconds the RRT-Connect searches may take.
+        global_init_precision: Λ₀ = global_init_precision·I of the round planned from the RRT
+            means (a tight initial covariance keeps the first samples near the found way; the
+            default 20 spreads them through the obstacles the path threads).
+        boundary_depth: a tight goal (or start), one whose conservative spheres touch the scene by
+            at most this much (metres), does not stop the plan: every stage runs, and the own
+            check tolerates, near that end, contact no deeper than the end's own (see
+            :func:`own_check`). 0: an end in contact allows round 0 only, and no contact is
+            tolerated.
+        boundary_fade: the share of the duration over which that tolerance fades out, from the
+            end's own clearance at the end to the full margin.
+        time_budget: seconds after which no further stage starts (checked between stages; 0:
+            none). The global search gets at most what is left of it.
     """
 
     seeds: int = 4
@@ -98,6 +115,12 @@ class Strategy:
     map_iterations: int = 10
     select: str = "checked"
     keep_inside_limits: bool = True
+    global_seeds: bool = True
+    global_budget: float = 1.0
+    global_init_precision: float = 2000.0
+    boundary_depth: float = 0.02
+    boundary_fade: float = 0.2
+    time_budget: float = 2.5
 
     def __post_init__(self):
         c = checks
@@ -118,6 +141,13 @@ class Strategy:
         c.choice("select", self.select, ("checked", "total"),
                  "checked (lowest V among plans passing the own check) or total (lowest V)")
         c.choice("keep_inside_limits", self.keep_inside_limits, (True, False), "true or false")
+        c.choice("global_seeds", self.global_seeds, (True, False), "true or false")
+        c.nonnegative("global_budget", self.global_budget, "seconds of the RRT-Connect global seeds", 1.0)
+        c.positive("global_init_precision", self.global_init_precision,
+                   "initial precision of the round planned from the global seeds", 2000)
+        c.nonnegative("boundary_depth", self.boundary_depth, "deepest tolerated contact of a tight start or goal (m)", 0.02)
+        c.unit_step("boundary_fade", self.boundary_fade, "share of the duration the end contact tolerance fades over", 0.2)
+        c.nonnegative("time_budget", self.time_budget, "seconds after which no further stage starts (0: none)", 2.5)
 
 
 #: most seeds one plan takes
@@ -243,28 +273,49 @@ class CheckBatch(NamedTuple):
 
 
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
-              margin_cells: float = 0.0) -> CheckBatch:
+              margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2) -> CheckBatch:
     """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid, the
     robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
     clearance is the smallest sdf(c_j) − r_j over every sphere of the interior support states and
-    of ``points`` GP-interpolated states per segment; a mean passes when clearance ≥
-    ``margin_cells`` × the grid's cell size, no joint leaves its limits by more than
+    of ``points`` GP-interpolated states per segment; a mean passes when every such state at time
+    t clears τ(t) (below), no joint leaves its limits by more than
     ``limit_tol`` and, when the problem has a ``self_collision_factor``, its smallest pair
-    clearance (the factor's ``clearance(q)``) over the same states is ≥ 0."""
+    clearance (the factor's ``clearance(q)``) over the same states is ≥ 0.
+
+    τ(t) = m = ``margin_cells`` × the grid's cell size, except near a tight end: an end e (start
+    at s = 0, goal at s = 1 of the duration) whose own clearance c_e is in [−``boundary_depth``, m)
+    lowers it to τ_e(s) = c_e − 1e-4 + (m − c_e + 1e-4) · min(1, |s − s_e| / ``boundary_fade``),
+    τ = min(m, τ_start, τ_goal): a plan may leave a goal whose conservative spheres touch the scene
+    (a grasp 3–10 mm from an object), as MoveIt lets a plan leave a start in slight contact, but
+    never get deeper than the end is, and the tolerance is gone after ``boundary_fade`` of the
+    duration. ``boundary_depth`` = 0: no tolerance."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
-        clear = problem.obstacle.clearance(q).amin(-1)
-        viol = torch.zeros_like(clear)
+        per_state = problem.obstacle.clearance(q)                              # (B, M)
+        viol = torch.zeros_like(per_state[:, 0])
         limits = getattr(problem.robot, "joint_limits", None)
         if limits is not None:
             lo, hi = (torch.as_tensor(t).to(q) for t in limits)
             viol = torch.maximum(lo - q, q - hi).clamp_min(0).flatten(1).amax(-1)
         self_factor = problem.self_collision_factor
         selfc = None if self_factor is None else self_factor.clearance(q).flatten(1).amin(-1)
-    margin = margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
-    passed = (clear >= margin) & (viol <= limit_tol)
+        margin = margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
+        tau = per_state.new_full(per_state.shape, margin)
+        if boundary_depth > 0:
+            M = per_state.shape[1]
+            s = torch.arange(1, M + 1, dtype=per_state.dtype, device=per_state.device) / (M + 1)      # (M,)
+            ends = problem.boundary_clearance()
+            for name, dist in (("start", s), ("goal", 1 - s)):
+                ce = ends[name].to(per_state)[:, None]                                                  # (B, 1)
+                tight = (ce < margin) & (ce >= -boundary_depth)
+                fade = (dist / boundary_fade).clamp(max=1.0)[None]
+                tau_e = ce - 1e-4 + (margin - ce + 1e-4) * fade
+                tau = torch.where(tight, torch.minimum(tau, tau_e), tau)
+        clear = per_state.amin(-1)
+        ok = (per_state >= tau).all(-1)
+    passed = ok & (viol <= limit_tol)
     if selfc is not None:
         passed = passed & (selfc >= 0)
     return CheckBatch(clear, viol, selfc, passed)
@@ -371,30 +422,51 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     def run(name, pl, prob, mean, prec=None):
         ts = time.perf_counter()
         r = pl.solve(prob, init_mean=mean, init_precision=prec)
-        check = own_check(prob, r.mean, st.check_points, st.limit_tol, st.check_margin)
+        check = own_check(prob, r.mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
+                          st.boundary_fade)
         first = sum(len(x[0].mean) for x in rounds)
-        stages.append(Stage(name, (first, first + K), r.iterations, time.perf_counter() - ts, int(check.passed.sum())))
+        stages.append(Stage(name, (first, first + len(r.mean)), r.iterations, time.perf_counter() - ts,
+                            int(check.passed.sum())))
         return r, check
 
-    # with the start or the goal itself in collision no plan can pass the own check: plan once
-    boundary_clear = all(bool((c >= 0).all()) for c in problem.boundary_clearance().values())
-    rounds_allowed = st.restarts + 1 if boundary_clear else 1
+    def time_left() -> float:
+        return float("inf") if st.time_budget <= 0 else st.time_budget - (time.perf_counter() - t0)
+
+    def polished(rnd, res, check):
+        if bool(check.passed.any()) or st.polish_iterations == 0 or not ends_ok or time_left() <= 0:
+            return res, check
+        pol, check = run(f"polish {rnd}", polisher, polish_problem, res.mean, res.precision)
+        pol.history = _cat_history(res.history, pol.history)
+        pol.iterations += res.iterations
+        return pol, check
+
+    # with the start or the goal itself in collision no plan can pass the own check: plan once;
+    # a tight end (in contact by at most boundary_depth) is tolerated by the own check
+    ends = problem.boundary_clearance()
+    boundary_clear = all(bool((c >= 0).all()) for c in ends.values())
+    ends_ok = boundary_clear or (st.boundary_depth > 0 and all(bool((c >= -st.boundary_depth).all())
+                                                               for c in ends.values()))
+    rounds_allowed = st.restarts + 1 if ends_ok else 1
     for rnd in range(rounds_allowed):
+        if rnd > 0 and time_left() <= 0:
+            break
+        if rnd == 1 and st.global_seeds:
+            found = _global_round(run, polished, problem, planner, st, K, generator, time_left())
+            if found is not None:
+                rounds.append(found)
+                if bool(found[1].passed.any()) or time_left() <= 0:
+                    break
         if rnd == 0:
             x0 = for_strategy(problem, K, generator, st) if init_mean is None else init_mean
             round0_init = x0
         else:
             x0 = for_strategy(problem, K + 1, generator, st)[1:]
         res, check = run(f"plan {rnd}", planner, problem, x0)
-        if not bool(check.passed.any()) and st.polish_iterations > 0 and boundary_clear:
-            pol, check = run(f"polish {rnd}", polisher, polish_problem, res.mean, res.precision)
-            pol.history = _cat_history(res.history, pol.history)
-            pol.iterations += res.iterations
-            res = pol
+        res, check = polished(rnd, res, check)
         rounds.append((res, check))
         if bool(check.passed.any()):
             break
-    if st.map_rescue and boundary_clear and not bool(rounds[-1][1].passed.any()):
+    if st.map_rescue and ends_ok and not bool(rounds[-1][1].passed.any()) and time_left() > 0:
         rounds.append(_map_rescue(run, problem, planner, st, round0_init))
     last, last_check = rounds[-1]
     ok = last_check.passed
@@ -414,6 +486,28 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     out.report = PlanReport(best_index=best, passed=passed, checks=tuple(c for r in rounds for c in r[1].rows()),
                             stages=tuple(stages), strategy=asdict(st), boundary_clear=boundary_clear)
     return out
+
+
+def _global_round(run, polished, problem, planner, st, K, generator, seconds):
+    """The round seeded by RRT-Connect on the sphere model (:func:`torch_gvimp.seeding.
+    global_seed_means`, at most ``seconds``): GVI-MP from those means at Λ₀ =
+    ``global_init_precision``·I, polished if none passes; if still none passes, the RRT means
+    themselves (they are clear on the spheres with a margin) own-checked as the round's
+    candidates. Returns (result, check) or None when the search found no path."""
+    from .seeding import global_seed_means
+    budget = min(st.global_budget, seconds)
+    if budget <= 0:
+        return None
+    g = global_seed_means(problem, K, generator, budget)
+    if g is None:
+        return None
+    pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)
+    res, check = polished("global", *run("global", pl, problem, g))
+    if bool(check.passed.any()):
+        return res, check
+    # GVI-MP left the way the search found: hand out the found path if the own check passes it
+    raw, raw_check = run("global path", _replace(planner, planner.temperature_at(0), 0), problem, g)
+    return (raw, raw_check) if bool(raw_check.passed.any()) else (res, check)
 
 
 def _map_rescue(run, problem, planner, st, x0):
@@ -453,8 +547,11 @@ def _concat(results) -> PlanResult:
                       settings=dict(first.settings), cov_lower=lower)
 
 
-def _replace(planner, T, iterations):
+def _replace(planner, T, iterations, **changes):
+    """A copy of ``planner`` running ``iterations`` steps at the fixed temperature T (T None: its
+    own schedule), with ``changes`` to other fields."""
     kw = {f: getattr(planner, f) for f in planner.__dataclass_fields__}
-    kw.update(temperature=T, high_temperature=None, low_temp_iterations=0, iterations=iterations, callback=None,
-              progress=False)
+    if T is not None:
+        kw.update(temperature=T, high_temperature=None, low_temp_iterations=0)
+    kw.update(iterations=iterations, callback=None, progress=False, **changes)
     return type(planner)(**kw)

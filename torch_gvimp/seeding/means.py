@@ -92,7 +92,7 @@ def seed_settings(problem) -> dict:
     2.5 % of the sampling box's diagonal, 0.33 rad for the WAM), ``margin`` (clearance asked of
     every sphere), ``fallback_margin``, ``lower``,
     ``upper`` (sampling box: the joint limits, or for a point robot its SDF's bounds shrunk by its
-    radius, :func:`torch_gvimp.explore.sample_bounds`) and ``boundary_radius``.
+    radius, :func:`torch_gvimp.seeds.sample_bounds`) and ``boundary_radius``.
 
     Resolution and margin: for a point robot (its configuration is its sphere's centre) the
     resolution is the SDF's cell size and the margin half of it, so the sphere between two checks
@@ -106,7 +106,7 @@ def seed_settings(problem) -> dict:
     than from paths at 5 cm (the prior pulls a path that hugs the boards through them between
     support states).
     """
-    from ..explore import sample_bounds
+    from ..seeds import sample_bounds
     lower, upper = sample_bounds(problem)
     diag = float((upper - lower).norm())
     cell = float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
@@ -202,8 +202,7 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
     found = torch.stack(means).to(dtype=problem.dtype, device=problem.device)
     if found.shape[0] == k:
         return found
-    from ..defaults import inside_limits
-    from ..gvi import bridge_samples
+    from ..seeds import bridge_samples, inside_limits
     base = found[torch.arange(k - found.shape[0], device=found.device) % found.shape[0]]
     noise = 0.3 * bridge_samples(problem, base.shape[0], generator).to(base)
     padded = torch.cat([inside_limits(problem, b[None] + e[None], b) for b, e in zip(base, noise)])
