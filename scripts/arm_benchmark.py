@@ -208,7 +208,7 @@ def _initial_means(problem, K: int, gen):
 
 
 def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, cell: float,
-                  model: str = "grid") -> dict:
+                  model: str = "grid", strategy: dict | None = None) -> dict:
     """GVI-MP (library defaults) or GPMP2 (same initial means) on one problem, judged."""
     import torch_gvimp as tg
     from torch_gvimp import defaults as tgd
@@ -218,7 +218,7 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
     problem = side.problem(sdf, prob["start"], prob["goal"])
     gen = torch.Generator().manual_seed(seed)
     if method == "gvi":
-        res = tgd.plan_with_defaults(problem, generator=gen)
+        res = tgd.plan_with_defaults(problem, generator=gen, strategy=strategy or None)
         best, own = _handed_out(res)
     else:
         K = tgd.default_seeds(side.robot)
@@ -375,7 +375,8 @@ def run(args, log=print) -> dict:
                 if m in ("gvi", "gpmp2"):
                     if side.robot is None:
                         continue
-                    r = run_gp_method(m, side, judge, prob, args.seed + prob["index"], args.cell, args.scene_model)
+                    r = run_gp_method(m, side, judge, prob, args.seed + prob["index"], args.cell, args.scene_model,
+                                      parse_strategy(getattr(args, "strategy", None)))
                 else:
                     r = run_ompl(judge, prob, args.ompl_timeout, args.ompl_step, duration)
                 r.update(robot=robot, family=prob["family"], index=prob["index"], method=m)
@@ -405,6 +406,20 @@ def run(args, log=print) -> dict:
     return {"summary": summary, "records": records, "problems": problems, "notes": notes}
 
 
+def parse_strategy(items) -> dict:
+    """``["global_seeds=false", "time_budget=0"]`` → {"global_seeds": False, "time_budget": 0.0}:
+    overrides of :class:`torch_gvimp.defaults.Strategy` fields for GVI-MP (for ablations)."""
+    out = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--strategy takes FIELD=VALUE, got {item!r}")
+        low = value.strip().lower()
+        out[key.strip()] = (True if low == "true" else False if low == "false"
+                            else int(value) if value.strip().lstrip("-").isdigit() else float(value))
+    return out
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--robots", nargs="+", default=list(bs.ROBOTS), choices=list(bs.ROBOTS))
@@ -422,6 +437,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fast", action="store_true",
                    help="at most 2 problems per family, OMPL 1 s, SDF cells of 2 cm (for the test suite)")
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--strategy", nargs="*", default=None, metavar="FIELD=VALUE",
+                   help="Strategy fields of GVI-MP's plan_with_defaults overridden (ablations), e.g. global_seeds=false")
     return p
 
 

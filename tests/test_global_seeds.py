@@ -208,7 +208,8 @@ def test_wam_shelf_rrt_seed_then_gvi_gives_a_clear_plan(wam_shelf):
     exact = lambda x: (box_signed_distance(robot.sphere_centers(tgd.dense_states(p, x, 10)[:, 1:-1, :7]), *boxes)
                        - robot.sphere_radii(x)).amin(-1).flatten(1).amin(-1)
     assert float(exact(m[:1]).min()) > 0                    # the RRT mean itself is clear
-    r = tgd.plan_with_defaults(p, init_mean=m, strategy=dict(restarts=0, map_rescue=False))
+    planner = tg.GVIPlanner(**dict(tgd.planner_defaults(robot), init_precision=tgd.Strategy().global_init_precision))
+    r = tgd.plan_with_defaults(p, init_mean=m, planner=planner, strategy=dict(restarts=0, map_rescue=False, time_budget=0))
     best = r.mean[r.report.best_index][None]
     assert r.report.passed
     assert float(exact(best)[0]) >= 0

@@ -1,0 +1,86 @@
+"""plan_with_defaults' stages for hard and tight problems (issue 14 points 6–8): the own check's
+tolerance of a tight end, the global-seed round, the time budget."""
+import warnings
+
+import pytest
+import torch
+
+import torch_gvimp as tg
+from torch_gvimp import defaults as tgd
+
+from test_global_seeds import exact_clearance, maze  # noqa: F401  (the 2-D maze fixture)
+
+WALL = torch.tensor([[0.0, 0.0]], dtype=torch.float64)       # a wall x ∈ [−0.5, 0.5], y ∈ [−5, 5]
+WALL_S = torch.tensor([[1.0, 10.0]], dtype=torch.float64)
+
+
+def wall_problem(goal_x: float):
+    """A point robot (radius 0.5) from x = 4 to a goal at goal_x right of the wall: its sphere
+    clearance at the goal is goal_x − 1 (negative: in contact)."""
+    sdf = tg.SDFGrid.from_boxes(WALL, WALL_S, origin=(-8, -8), shape=(321, 321), cell_size=0.05)
+    robot = tg.PointRobot(dim=2, radius=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return tg.Problem(robot, sdf, torch.tensor([4.0, 0.0], dtype=torch.float64),
+                          torch.tensor([goal_x, 0.0], dtype=torch.float64), **tgd.problem_defaults(robot))
+
+
+def straight_x(p, xs):
+    """A mean (1, N, 4) along y = 0 through the x positions xs (N,), zero velocities."""
+    q = torch.stack([xs, torch.zeros_like(xs)], -1)
+    return torch.cat([q, torch.zeros_like(q)], -1)[None]
+
+
+def test_own_check_tolerates_a_tight_goal_but_never_deeper_nor_later():
+    p = wall_problem(0.99)                                         # goal 1 cm in contact
+    N = p.n_states
+    assert float(p.boundary_clearance()["goal"]) == pytest.approx(-0.01, abs=2e-3)
+    away = straight_x(p, torch.linspace(4.0, 0.99, N, dtype=torch.float64))
+    strict = tgd.own_check(p, away, points=10)
+    tolerant = tgd.own_check(p, away, points=10, boundary_depth=0.02, boundary_fade=0.2)
+    assert not bool(strict.passed[0]) and bool(tolerant.passed[0])
+    # deeper than the goal just before it: refused even with the tolerance
+    deeper = away.clone()
+    deeper[0, -2, 0] = 0.95
+    assert not bool(tgd.own_check(p, deeper, points=10, boundary_depth=0.02).passed[0])
+    # the goal's contact depth at mid-trajectory (outside the fade): refused
+    mid = away.clone()
+    mid[0, N // 2, 0] = 0.995
+    assert bool(tgd.own_check(p, mid, points=0, boundary_depth=0.02, boundary_fade=0.1).passed[0]) is False
+    # a goal deeper than boundary_depth is not tolerated
+    deep = wall_problem(0.95)
+    path = straight_x(deep, torch.linspace(4.0, 0.95, N, dtype=torch.float64))
+    assert not bool(tgd.own_check(deep, path, points=10, boundary_depth=0.02).passed[0])
+
+
+def test_a_tight_goal_gets_every_stage_and_a_plan_that_passes():
+    p = wall_problem(0.995)
+    gen = torch.Generator().manual_seed(0)
+    r = tgd.plan_with_defaults(p, generator=gen, strategy=dict(time_budget=0))
+    assert r.report.passed and not r.report.boundary_clear
+    off = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0),
+                                 strategy=dict(boundary_depth=0.0, time_budget=0))
+    assert [s.stage for s in off.report.stages] == ["plan 0"]             # an end in contact: one round only
+
+
+def test_the_maze_is_solved_by_the_global_round_and_clear_on_the_exact_boxes(maze):  # noqa: F811
+    r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=0))
+    names = [s.stage for s in r.report.stages]
+    assert r.report.passed and names[:2] == ["plan 0", "polish 0"] and names[2].startswith("global"), names
+    best = r.mean[r.report.best_index][None]
+    assert float(exact_clearance(tgd.dense_states(maze, best, 10)[..., :2]).min()) >= 0
+    off = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
+                                 strategy=dict(global_seeds=False, time_budget=0))
+    assert not any(s.stage.startswith("global") for s in off.report.stages)
+
+
+def test_no_stage_starts_after_the_time_budget(maze):  # noqa: F811
+    r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=1e-6))
+    assert [s.stage for s in r.report.stages] == ["plan 0"] and not r.report.passed
+
+
+def test_strategy_checks_its_new_fields():
+    with pytest.raises(tg.checks.SettingError, match="boundary_fade"):
+        tgd.Strategy(boundary_fade=0.0)
+    with pytest.raises(tg.checks.SettingError, match="time_budget"):
+        tgd.Strategy(time_budget=-1.0)
