@@ -187,14 +187,16 @@ def test_sphere_validity_checks_limits_and_self_collision():
 @pytest.fixture(scope="module")
 def wam_shelf():
     """A WAM-desk problem from the hand in one shelf cell (z between the boards at −0.11 and
-    0.39) to the cell above (0.39 to 0.89); ends found by rejection sampling, 3 cm clear."""
+    0.39) to the cell above (0.39 to 0.89); ends found by rejection sampling, 3 cm clear (of the
+    scene; their spheres overlap between links, so the problem is planned without
+    self-collision)."""
     scene = tg.scenes.load("wam_desk")
     robot = scene.make_robot()
     start = torch.tensor([0.0104, 1.0676, 2.6102, -0.5888, -2.2604, 1.1989, 2.5688], dtype=torch.float64)
     goal = torch.tensor([0.0368, 0.8647, -0.8619, 0.2915, -3.5267, 0.2459, 0.4201], dtype=torch.float64)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        p = tg.Problem(robot, scene.sdf, start, goal, **tgd.problem_defaults(robot))
+        p = tg.Problem(robot, scene.sdf, start, goal, self_collision=False, **tgd.problem_defaults(robot))
     return scene, robot, p
 
 
@@ -208,8 +210,8 @@ def test_wam_shelf_rrt_seed_then_gvi_gives_a_clear_plan(wam_shelf):
     exact = lambda x: (box_signed_distance(robot.sphere_centers(tgd.dense_states(p, x, 10)[:, 1:-1, :7]), *boxes)
                        - robot.sphere_radii(x)).amin(-1).flatten(1).amin(-1)
     assert float(exact(m[:1]).min()) > 0                    # the RRT mean itself is clear
-    planner = tg.GVIPlanner(**dict(tgd.planner_defaults(robot), init_precision=tgd.Strategy().global_init_precision))
-    r = tgd.plan_with_defaults(p, init_mean=m, planner=planner, strategy=dict(restarts=0, map_rescue=False, time_budget=0))
+    # the library's plan, whose global round starts from such means
+    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=0))
     best = r.mean[r.report.best_index][None]
     assert r.report.passed
     assert float(exact(best)[0]) >= 0
