@@ -383,6 +383,9 @@ def run(args, log=print) -> dict:
                 records.append(r)
                 log(f"{robot}/{prob['family']}#{prob['index']} {m}: env={r.get('env')} env+self={r.get('env_self')} "
                     f"time={r['time_s']:.2f}s")
+            # every record so far, so an interrupted run keeps what it measured
+            (out_dir / "records.jsonl").open("a").write("".join(json.dumps(r, default=float) + "\n"
+                                                              for r in records[-len(args.methods):]))
     for robot in args.robots:
         summary[robot] = {}
         for fam in args.families:

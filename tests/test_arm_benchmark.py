@@ -43,7 +43,8 @@ def test_starts_and_goals_are_clear_on_meshes_and_hands_in_their_target(problems
     for p in problems:
         e = bs.ROBOTS[p["robot"]]
         if p["robot"] not in judges:               # a fresh judge, not the generator's
-            judges[p["robot"]] = MeshJudge(e.urdf(), joint_names=list(e.joints), locked=e.locked, srdf=e.srdf())
+            judges[p["robot"]] = MeshJudge(e.urdf(), joint_names=list(e.joints), locked=e.locked,
+                                           srdf=None if e.srdf is None else e.srdf())
         judge = judges[p["robot"]]
         judge.set_scene(p["obstacles"])
         start, goal = judge.check(np.array(p["start"])), judge.check(np.array(p["goal"]))
@@ -113,3 +114,14 @@ def test_fast_mode_runs_end_to_end(tmp_path):
     ab.main(["--fast", "--load", str(out / "problems.json"), "--robots", "erd_ur5", "--families", "box",
              "--methods", "ompl", "--out", str(again)])
     assert json.loads((again / "results.json").read_text())["records"][0]["index"] == problems[0]["index"]
+
+
+def test_strategy_overrides_are_parsed_into_strategy_fields():
+    import arm_benchmark as ab
+    from torch_gvimp.defaults import Strategy
+    got = ab.parse_strategy(["global_seeds=false", "time_budget=0", "boundary_depth=0.005", "restarts=2"])
+    assert got == {"global_seeds": False, "time_budget": 0, "boundary_depth": 0.005, "restarts": 2}
+    st = Strategy(**got)                                   # every key is a Strategy field of the right kind
+    assert st.global_seeds is False and st.restarts == 2
+    with pytest.raises(SystemExit, match="FIELD=VALUE"):
+        ab.parse_strategy(["global_seeds"])
