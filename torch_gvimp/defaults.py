@@ -22,7 +22,11 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    segment, every sphere against the problem's SDF grid, every joint against its limits;
 3. if no seed passes: a short polish of the batch with GP-interpolated collision factors (they
    see obstacles between support states), then the check again;
-4. if still none passes: up to ``restarts`` more rounds of K fresh seeds (steps 1–3);
+4. if still none passes (``global_seeds``): a round from K collision-free paths of a batched
+   RRT-Connect on the sphere model (:func:`torch_gvimp.seeding.global_seed_means`), planned at a
+   tight initial covariance and polished; if GVI-MP leaves the found way, the RRT means themselves
+   are own-checked as that round's candidates;
+   then, while none passes, up to ``restarts`` more rounds of K fresh seeds (steps 1–3);
 5. if still none passes (``map_rescue``): a Laplace-initialised stage: the MAP of the same factor
    graph by Gauss–Newton/Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2`'s solver) from round
    0's seeds, then GVI steps from μ = MAP, Λ = its Gauss–Newton Hessian / T;
@@ -30,7 +34,10 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    seeds that pass the own check (the paper's risk measure, restricted to plans the planner itself
    finds collision free), else the lowest V of the last stage, reported as failed.
 
-Steps 3–5 run only when needed, so a typical plan costs one batched solve. The own check uses only
+Steps 3–5 run only when needed, so a typical plan costs one batched solve; no step starts after
+``time_budget`` seconds. A tight start or goal (its spheres in contact by at most
+``boundary_depth``) gets every step, and the own check allows contact near it no deeper than its
+own. The own check uses only
 what the planner has (its SDF grid, the robot's limits), never the boxes a benchmark checks with.
 """
 from __future__ import annotations
