@@ -514,7 +514,7 @@ def test_restart_rows_are_labelled_and_saved_results_cope(tmp_path, capsys, monk
     """K·rounds rows: init kinds for the first K, 'restart r' beyond; save, show and plot work."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "r.yaml").write_text("scene: narrow_gap\nplanner: {iterations: 1}\n"
-                                     "strategy: {restarts: 1, polish_iterations: 0, map_rescue: false}\n")
+                                     "strategy: {restarts: 1, polish_iterations: 0, map_rescue: false, global_seeds: false}\n")
     assert cli.main(["plan", "r.yaml", "--out", "r.npz", "--plot", "r.png"]) == 0
     cap = capsys.readouterr()
     summary = json.loads((tmp_path / "r.json").read_text())
