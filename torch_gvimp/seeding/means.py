@@ -202,8 +202,7 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
     found = torch.stack(means).to(dtype=problem.dtype, device=problem.device)
     if found.shape[0] == k:
         return found
-    from ..defaults import inside_limits
-    from ..gvi import bridge_samples
+    from ..seeds import bridge_samples, inside_limits
     base = found[torch.arange(k - found.shape[0], device=found.device) % found.shape[0]]
     noise = 0.3 * bridge_samples(problem, base.shape[0], generator).to(base)
     padded = torch.cat([inside_limits(problem, b[None] + e[None], b) for b, e in zip(base, noise)])
