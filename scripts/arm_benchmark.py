@@ -295,12 +295,8 @@ def run_ompl(judge, prob: dict, timeout: float, step: float, duration: float) ->
 # ---------------------------------------------------------------------------------------------
 
 def _pct(values, p):
-    v = sorted(values)
-    if not v:
-        return float("nan")
-    k = (len(v) - 1) * p / 100
-    lo, hi = math.floor(k), math.ceil(k)
-    return v[lo] + (v[hi] - v[lo]) * (k - lo)
+    """The p-th percentile (linear interpolation between order statistics), NaN when empty."""
+    return float(np.percentile(values, p)) if len(values) else float("nan")
 
 
 def summarise(records: list) -> dict:

@@ -43,6 +43,7 @@ import sys
 import time
 import warnings
 
+import numpy as np
 import torch
 
 import torch_gvimp as tg
@@ -208,12 +209,8 @@ def run_gpmp2(problem, K: int, gen_seed: int, solver=None):
 # ---------------------------------------------------------------------------------------------
 
 def percentile(values, p):
-    v = sorted(values)
-    if not v:
-        return float("nan")
-    k = (len(v) - 1) * p / 100
-    lo, hi = math.floor(k), math.ceil(k)
-    return v[lo] + (v[hi] - v[lo]) * (k - lo)
+    """The p-th percentile (linear interpolation between order statistics), NaN when empty."""
+    return float(np.percentile(values, p)) if len(values) else float("nan")
 
 
 def summarise(records):
