@@ -179,10 +179,10 @@ class PlannerSide:
             self.robot, self.error = None, f"{type(exc).__name__}: {exc}"
         self.total_time = tgd.problem_defaults(self.robot if self.robot is not None else "wam")["total_time"]
 
-    def problem(self, sdf, start, goal):
+    def problem(self, sdf, start, goal, overrides: dict | None = None):
         import torch_gvimp as tg
         from torch_gvimp import defaults as tgd
-        kw = tgd.problem_defaults(self.robot)
+        kw = dict(tgd.problem_defaults(self.robot), **(overrides or {}))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return tg.Problem(self.robot, sdf, torch.as_tensor(start, dtype=self.dtype),
@@ -208,17 +208,20 @@ def _initial_means(problem, K: int, gen):
 
 
 def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, cell: float,
-                  model: str = "grid", strategy: dict | None = None) -> dict:
-    """GVI-MP (library defaults) or GPMP2 (same initial means) on one problem, judged."""
+                  model: str = "grid", strategy: dict | None = None, problem_kw: dict | None = None,
+                  planner_kw: dict | None = None) -> dict:
+    """GVI-MP (library defaults, or with ``strategy`` / ``problem_kw`` / ``planner_kw`` overriding
+    them, for ablations) or GPMP2 (same initial means) on one problem, judged."""
     import torch_gvimp as tg
     from torch_gvimp import defaults as tgd
     t0 = time.perf_counter()
     sdf = scene_to_planner(prob["obstacles"], cell=cell, dtype=side.dtype, model=model)
     t_scene = time.perf_counter() - t0
-    problem = side.problem(sdf, prob["start"], prob["goal"])
+    problem = side.problem(sdf, prob["start"], prob["goal"], problem_kw)
     gen = torch.Generator().manual_seed(seed)
     if method == "gvi":
-        res = tgd.plan_with_defaults(problem, generator=gen, strategy=strategy or None)
+        planner = tg.GVIPlanner(**dict(tgd.planner_defaults(side.robot), **planner_kw)) if planner_kw else None
+        res = tgd.plan_with_defaults(problem, generator=gen, strategy=strategy or None, planner=planner)
         best, own = _handed_out(res)
     else:
         K = tgd.default_seeds(side.robot)
@@ -372,7 +375,9 @@ def run(args, log=print) -> dict:
                     if side.robot is None:
                         continue
                     r = run_gp_method(m, side, judge, prob, args.seed + prob["index"], args.cell, args.scene_model,
-                                      parse_strategy(getattr(args, "strategy", None)))
+                                      parse_strategy(getattr(args, "strategy", None)),
+                                      parse_strategy(getattr(args, "problem", None)),
+                                      parse_strategy(getattr(args, "planner", None)))
                 else:
                     r = run_ompl(judge, prob, args.ompl_timeout, args.ompl_step, duration)
                 r.update(robot=robot, family=prob["family"], index=prob["index"], method=m)
@@ -407,7 +412,8 @@ def run(args, log=print) -> dict:
 
 def parse_strategy(items) -> dict:
     """``["global_seeds=false", "time_budget=0"]`` → {"global_seeds": False, "time_budget": 0.0}:
-    overrides of :class:`torch_gvimp.defaults.Strategy` fields for GVI-MP (for ablations)."""
+    overrides of :class:`torch_gvimp.defaults.Strategy` (or Problem, GVIPlanner) fields for GVI-MP
+    (for ablations)."""
     out = {}
     for item in items or ():
         key, sep, value = item.partition("=")
@@ -438,6 +444,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--strategy", nargs="*", default=None, metavar="FIELD=VALUE",
                    help="Strategy fields of GVI-MP's plan_with_defaults overridden (ablations), e.g. global_seeds=false")
+    p.add_argument("--problem", nargs="*", default=None, metavar="FIELD=VALUE",
+                   help="Problem keyword arguments of GVI-MP overridden (ablations), e.g. qc=0.2")
+    p.add_argument("--planner", nargs="*", default=None, metavar="FIELD=VALUE",
+                   help="GVIPlanner keyword arguments of GVI-MP overridden (ablations), e.g. temperature=1")
     return p
 
 

@@ -37,7 +37,8 @@ class _Stop(Exception):
 
 
 def _planner_used(monkeypatch, fn):
-    """The GVIPlanner that fn() starts solving with."""
+    """The GVIPlanner that fn() starts solving with, and the time limit plan_with_defaults gave
+    that stage (what is left of its time budget) put back to the planner's own (None)."""
     seen = {}
 
     def solve(self, *a, **kw):
@@ -47,7 +48,10 @@ def _planner_used(monkeypatch, fn):
     with pytest.raises(_Stop):
         fn()
     monkeypatch.undo()
-    return seen["planner"]
+    used = seen["planner"]
+    budget = max(kind.strategy.time_budget for kind in defaults.KINDS.values())
+    assert used.time_limit is not None and 0 < used.time_limit <= budget
+    return dataclasses.replace(used, time_limit=None)
 
 
 @pytest.mark.parametrize("name", list(tg.scenes.available()))

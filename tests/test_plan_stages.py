@@ -84,3 +84,51 @@ def test_strategy_checks_its_new_fields():
         tgd.Strategy(boundary_fade=0.0)
     with pytest.raises(tg.checks.SettingError, match="time_budget"):
         tgd.Strategy(time_budget=-1.0)
+
+
+def test_end_tolerance_is_per_sphere_and_fades_out():
+    """τ of the own check, closed form: states at s = 0.1 … 0.9 of the duration, two spheres; at the
+    goal sphere 0 touches the scene by 1 cm and sphere 1 is 5 cm clear."""
+    f64 = torch.float64
+    per = torch.zeros(1, 9, 2, dtype=f64)
+    ends = {"start": torch.tensor([[0.3, 0.3]], dtype=f64), "goal": torch.tensor([[-0.01, 0.05]], dtype=f64)}
+    tau = tgd._tolerance(per, ends, margin=0.005, depth=0.02, fade=0.2)
+    # sphere 0 at s = 0.9 (0.1 from the goal, half the fade): −0.01 − 1e-4 + (0.005 + 0.01 + 1e-4)·0.5
+    assert float(tau[0, 8, 0]) == pytest.approx(-0.01 - 1e-4 + 0.5 * (0.015 + 1e-4))
+    assert float(tau[0, 7, 0]) == pytest.approx(0.005)              # s = 0.8: the fade is over
+    # sphere 1 is clear at the goal: it keeps the full margin even next to it
+    assert torch.equal(tau[0, :, 1], torch.full((9,), 0.005, dtype=f64))
+    # an end deeper than `depth` gets no tolerance at all, and depth 0 switches it off
+    deep = {"start": ends["start"], "goal": torch.tensor([[-0.03, 0.05]], dtype=f64)}
+    assert torch.equal(tgd._tolerance(per, deep, 0.005, 0.02, 0.2), torch.full_like(per, 0.005))
+    assert torch.equal(tgd._tolerance(per, ends, 0.005, 0.0, 0.2), torch.full_like(per, 0.005))
+
+
+def test_a_goal_in_self_contact_is_left_when_tolerated():
+    """The WAM goal below has two of its spheres 5 cm into each other (its 16-sphere elbow), far
+    from any obstacle: tolerated (boundary_depth 8 cm) the plan leaves it and passes; with 2 cm the
+    own check refuses every plan (the goal's own pair fails)."""
+    from test_limits import far_sdf3
+    f64 = torch.float64
+    wam = tg.robots.load("wam")
+    goal = torch.tensor([1.0, 0.5, 0.5, 3.0, 0.5, 0.0, 0.5], dtype=f64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = tg.Problem(wam, far_sdf3(), torch.zeros(7, dtype=f64), goal, **tgd.problem_defaults(wam))
+    assert -0.08 < float(p.boundary_self_clearance()["goal"]) < -0.02
+    ok = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=0))
+    assert ok.report.passed
+    strict = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0),
+                                    strategy=dict(boundary_depth=0.02, time_budget=0))
+    assert not strict.report.passed and [s.stage for s in strict.report.stages] == ["plan 0"]
+
+
+def test_a_solve_stops_at_its_time_limit(maze):  # noqa: F811
+    kw = dict(tgd.planner_defaults(maze.robot), iterations=30)
+    assert tg.GVIPlanner(**kw, time_limit=1e-9).solve(maze).iterations == 1
+    assert tg.GVIPlanner(**kw).solve(maze).iterations > 1
+    # a differentiable solve always runs its iterations (autograd sees the same unrolled steps)
+    assert tg.GVIPlanner(**dict(kw, iterations=3), differentiable=True, time_limit=1e-9).solve(maze).iterations == 3
+    assert tg.GPMP2(iterations=30, time_limit=1e-9).solve(maze).iterations == 1
+    with pytest.raises(tg.checks.SettingError, match="time_limit"):
+        tg.GVIPlanner(time_limit=0.0)

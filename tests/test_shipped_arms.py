@@ -349,3 +349,27 @@ def test_cli_lists_the_arms(capsys):
     out = capsys.readouterr().out
     assert any(line.startswith("panda ") for line in out.splitlines())
     assert any(line.startswith("ur5 ") for line in out.splitlines())
+
+
+def test_sphere_always_rule_drops_only_the_spheres_that_bulge_into_a_neighbour(arms):
+    """The UR5's shoulder-end sphere of the upper arm (index 11, on the lift axis above the base)
+    overlaps the base's spheres in most configurations: it alone is not checked against the base,
+    while the tube's spheres still are; the Panda loses no pair; with the rule off every sphere
+    pair of the checked links is back."""
+    from torch_gvimp.robots.self_pairs import SPHERE_ALWAYS_FRACTION, self_pairs, sphere_pairs
+    ur5 = arms["ur5"]
+    names = np.array(ur5.sphere_link_names)
+    sp = self_pairs(ur5)
+    full = {tuple(p) for p in sphere_pairs(ur5, sp.link_pairs, always_fraction=None).tolist()}
+    kept = {tuple(p) for p in sp.pairs.tolist()}
+    base = [int(i) for i in np.flatnonzero(names == "base_link")]
+    assert full - kept == {(b, 11) for b in base}
+    assert names[11] == "upper_arm_link" and any((b, 13) in kept for b in base)
+    # the rule's premise, on fresh samples: sphere 11 overlaps the base in most configurations
+    q = torch.tensor(_random_q(ur5, 500, seed=777), dtype=F64)
+    c, r = ur5.sphere_centers(q), ur5.radii
+    gap = ((c[:, 11:12] - c[:, base]).norm(dim=-1) - r[11] - r[base]).amin(1)
+    assert float((gap < 0).double().mean()) >= SPHERE_ALWAYS_FRACTION - 0.1
+    panda = arms["panda"]
+    psp = self_pairs(panda)
+    assert torch.equal(psp.pairs, sphere_pairs(panda, psp.link_pairs, always_fraction=None))

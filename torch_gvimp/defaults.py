@@ -35,9 +35,10 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    finds collision free), else the lowest V of the last stage, reported as failed.
 
 Steps 3–5 run only when needed, so a typical plan costs one batched solve; no step starts after
-``time_budget`` seconds. A tight start or goal (its spheres in contact by at most
-``boundary_depth``) gets every step, and the own check allows contact near it no deeper than its
-own. The own check uses only
+``time_budget`` seconds, and a running step stops at the end of the iteration that crosses it. A
+tight start or goal (its spheres in contact with the scene or with each other by at most
+``boundary_depth``) gets every step, and the own check lets each sphere near it come no nearer to
+the scene than it is at that end. The own check uses only
 what the planner has (its SDF grid, the robot's limits), never the boxes a benchmark checks with.
 """
 from __future__ import annotations
@@ -74,6 +75,11 @@ class Strategy:
         check_margin: clearance the own check asks for, in cells of the SDF grid (multilinear
             interpolation of a distance field is exact along a face but reads up to ~0.2 cell
             too far near edges and corners; 0.25 cell is 2.5 mm on ``wam_desk``).
+        check_clearance: clearance (metres) the own check asks of every sphere on top of
+            ``check_margin``: the sphere model's coverage tolerance, how far the robot's collision
+            meshes may reach outside its spheres (the shipped Panda and UR5 spheres cover their
+            meshes within 5 mm on the hand and 1 cm elsewhere), so that a plan the own check passes
+            is clear on the meshes too.
         limit_tol: joint-limit violation (rad) the own check tolerates.
         polish_iterations: steps of the polish (0: no polish), run on a round's K seeds when none
             of them passes the own check.
@@ -97,15 +103,17 @@ class Strategy:
         global_init_precision: Λ₀ = global_init_precision·I of the round planned from the RRT
             means (a tight initial covariance keeps the first samples near the found way; the
             default 20 spreads them through the obstacles the path threads).
-        boundary_depth: a tight goal (or start), one whose conservative spheres touch the scene by
-            at most this much (metres), does not stop the plan: every stage runs, and the own
-            check tolerates, near that end, contact no deeper than the end's own (see
-            :func:`own_check`). 0: an end in contact allows round 0 only, and no contact is
-            tolerated.
+        boundary_depth: a tight goal (or start), one whose conservative spheres touch the scene or
+            each other by at most this much (metres), does not stop the plan: every stage runs,
+            and the own check tolerates, near that end, each sphere (sphere pair) no nearer than
+            it is at the end (see :func:`own_check`). 0: an end in contact allows round 0 only,
+            and no contact is tolerated. The default 8 cm covers fitted spheres that overlap where
+            the links do not (the WAM's elbow pair by up to 6 cm).
         boundary_fade: the share of the duration over which that tolerance fades out, from the
             end's own clearance at the end to the full margin.
-        time_budget: seconds after which no further stage starts (checked between stages; 0:
-            none). The global search gets at most what is left of it.
+        time_budget: seconds after which no further stage starts and a running one stops at the
+            end of its current iteration (each solve gets ``time_limit`` = what is left; 0: no
+            budget). The global search gets at most what is left of it.
     """
 
     seeds: int = 4
@@ -113,6 +121,7 @@ class Strategy:
     seed_std: float = 1.0
     check_points: int = 10
     check_margin: float = 0.25
+    check_clearance: float = 0.0
     limit_tol: float = 1e-3
     polish_iterations: int = 6
     polish_interpolation: int = 3
@@ -125,7 +134,7 @@ class Strategy:
     global_seeds: bool = True
     global_budget: float = 1.0
     global_init_precision: float = 2000.0
-    boundary_depth: float = 0.02
+    boundary_depth: float = 0.08
     boundary_fade: float = 0.2
     time_budget: float = 2.5
 
@@ -137,6 +146,8 @@ class Strategy:
         c.nonnegative("seed_std", self.seed_std, "scale of the GP-bridge perturbations", 1.0)
         c.integer("check_points", self.check_points, 0, 1000, "GP-interpolated states per segment of the own check", 10)
         c.nonnegative("check_margin", self.check_margin, "clearance the own check asks for, in SDF cells", 0.25)
+        c.nonnegative("check_clearance", self.check_clearance, "clearance (m) the own check asks on top of check_margin",
+                      0.005)
         c.nonnegative("limit_tol", self.limit_tol, "joint-limit violation (rad) the own check tolerates", 0.001)
         c.integer("polish_iterations", self.polish_iterations, 0, c.MAX_ITERATIONS, "steps of the polish (0: none)", 6)
         c.integer("polish_interpolation", self.polish_interpolation, 0, 1000,
@@ -152,7 +163,7 @@ class Strategy:
         c.nonnegative("global_budget", self.global_budget, "seconds of the RRT-Connect global seeds", 1.0)
         c.positive("global_init_precision", self.global_init_precision,
                    "initial precision of the round planned from the global seeds", 2000)
-        c.nonnegative("boundary_depth", self.boundary_depth, "deepest tolerated contact of a tight start or goal (m)", 0.02)
+        c.nonnegative("boundary_depth", self.boundary_depth, "deepest tolerated contact of a tight start or goal (m)", 0.08)
         c.unit_step("boundary_fade", self.boundary_fade, "share of the duration the end contact tolerance fades over", 0.2)
         c.nonnegative("time_budget", self.time_budget, "seconds after which no further stage starts (0: none)", 2.5)
 
@@ -178,11 +189,11 @@ class KindDefaults:
 #: (through :func:`layers`) and :func:`plan_with_defaults` all read it.
 KINDS = {
     "arm3d": KindDefaults(
-        problem=dict(n_states=25, total_time=4.0, qc=0.8, sigma_obs=2e-4, epsilon=0.15, interpolation=0,
+        problem=dict(n_states=25, total_time=4.0, qc=0.002, sigma_obs=2e-4, epsilon=0.15, interpolation=0,
                      limit_margin=0.05),
         planner=dict(temperature=10.0, high_temperature=30.0, low_temp_iterations=10, iterations=14, step_size=0.35,
                      backtracks=10, init_precision=20.0, quadrature="sphere3"),
-        strategy=Strategy(seeds=4), over_scene=True),
+        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=20.0), over_scene=True),
     "arm2d": KindDefaults(
         problem=dict(n_states=30, total_time=8.0, qc=1.0, sigma_obs=0.002, epsilon=0.035, interpolation=0,
                      limit_margin=0.05),
@@ -279,53 +290,82 @@ class CheckBatch(NamedTuple):
                 zip(self.clearance.tolist(), self.limit_violation.tolist(), selfc, self.passed.tolist())]
 
 
+def _tolerance(per: torch.Tensor, ends: dict, margin: float, depth: float, fade: float) -> torch.Tensor:
+    """τ (B, M, K) of :func:`own_check` for distances per (B, M, K) of M states in time order
+    (support and interpolated, the ends left out) and K spheres or pairs, with each end's own
+    distances ``ends[name]`` (B or 1, K): ``margin``, lowered near a tolerated tight end, per sphere
+    (see :func:`own_check`)."""
+    tau = per.new_full(per.shape, margin)
+    if depth <= 0 or per.shape[-1] == 0:
+        return tau
+    M = per.shape[1]
+    s = torch.arange(1, M + 1, dtype=per.dtype, device=per.device) / (M + 1)              # (M,)
+    for name, dist in (("start", s), ("goal", 1 - s)):
+        ce = ends[name].to(per)[:, None, :]                                               # (B, 1, K)
+        tolerated = (ce.amin(-1, keepdim=True) >= -depth)                                 # the end is not too deep
+        tight = (ce < margin) & tolerated
+        ramp = (dist / fade).clamp(max=1.0)[None, :, None] if fade > 0 else torch.ones_like(dist)[None, :, None]
+        tau_e = ce - 1e-4 + (margin - ce + 1e-4) * ramp
+        tau = torch.where(tight, torch.minimum(tau, tau_e), tau)
+    return tau
+
+
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
-              margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2) -> CheckBatch:
-    """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid, the
-    robot's limits, its self-collision factor): a :class:`CheckBatch`.
+              margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2,
+              clearance: float = 0.0) -> CheckBatch:
+    """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid or
+    exact primitives, the robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
-    clearance is the smallest sdf(c_j) − r_j over every sphere of the interior support states and
-    of ``points`` GP-interpolated states per segment; a mean passes when every such state at time
-    t clears τ(t) (below), no joint leaves its limits by more than
-    ``limit_tol`` and, when the problem has a ``self_collision_factor``, its smallest pair
-    clearance (the factor's ``clearance(q)``) over the same states is ≥ 0.
+    Over the interior support states and ``points`` GP-interpolated states per segment, a mean
+    passes when every sphere j at every such time t clears the scene by τ_j(t) (below), no joint
+    leaves its limits by more than ``limit_tol`` and, when the problem has a
+    ``self_collision_factor``, every checked sphere pair p keeps ‖c_i − c_j‖ − r_i − r_j ≥ τ_p(t)
+    (margin 0). The reported ``clearance`` and ``self_clearance`` are the smallest over all of them.
 
-    τ(t) = m = ``margin_cells`` × the grid's cell size, except near a tight end: an end e (start
-    at s = 0, goal at s = 1 of the duration) whose own clearance c_e is in [−``boundary_depth``, m)
-    lowers it to τ_e(s) = c_e − 1e-4 + (m − c_e + 1e-4) · min(1, |s − s_e| / ``boundary_fade``),
-    τ = min(m, τ_start, τ_goal): a plan may leave a goal whose conservative spheres touch the scene
-    (a grasp 3–10 mm from an object), as MoveIt lets a plan leave a start in slight contact, but
-    never get deeper than the end is, and the tolerance is gone after ``boundary_fade`` of the
-    duration. ``boundary_depth`` = 0: no tolerance."""
+    The margin m = ``clearance`` (metres: the sphere model's coverage tolerance, so that a plan
+    clear on the spheres is clear on the meshes they fit) + ``margin_cells`` × the grid's cell
+    size (a multilinear grid reads up to ~0.2 cell too far near edges; 0 for exact fields).
+
+    Near a tight end, τ is lowered per sphere (per pair): an end e (start at s = 0, goal at s = 1
+    of the duration) whose own distances c_e,j are all ≥ −``boundary_depth`` lowers, for each
+    sphere with c_e,j < m, τ_j(s) = min(m, c_e,j − 1e-4 + (m − c_e,j + 1e-4) · min(1, |s − s_e| /
+    ``boundary_fade``)): a plan may leave a goal whose conservative spheres touch the scene (a
+    grasp 3–10 mm from an object), as MoveIt lets a plan leave a start in slight contact, but no
+    sphere may come nearer than it is at that end, spheres clear at the end must keep the full
+    margin, and the tolerance is gone after ``boundary_fade`` of the duration. The same holds for
+    self-collision pairs in contact at an end. ``boundary_depth`` = 0: no tolerance."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
+        B = q.shape[0]
         centers = problem.robot.sphere_centers(q)               # one FK for both sphere checks
-        per_state = problem.obstacle.clearance_from_centers(centers)           # (B, M)
-        viol = torch.zeros_like(per_state[:, 0])
+        obstacle = problem.obstacle
+        env = obstacle.signed_distance_from_centers(centers)                  # (B, M, S)
+        n = problem.dof
+        ends_q = {name: st[:, :n] for name, st in (("start", problem.start_state), ("goal", problem.goal_state))}
+        ends_c = {name: problem.robot.sphere_centers(v.to(q)) for name, v in ends_q.items()}
+        margin = clearance + margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
+        tau = _tolerance(env, {k: obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}, margin,
+                         boundary_depth, boundary_fade)
+        ok = (env >= tau).flatten(1).all(-1)
+        clear = env.flatten(1).amin(-1) if env.shape[-1] else env.new_full((B,), float("inf"))
+        viol = torch.zeros_like(clear)
         limits = getattr(problem.robot, "joint_limits", None)
         if limits is not None:
             lo, hi = (torch.as_tensor(t).to(q) for t in limits)
             viol = torch.maximum(lo - q, q - hi).clamp_min(0).flatten(1).amax(-1)
         self_factor = problem.self_collision_factor
-        selfc = None if self_factor is None else self_factor.clearance_from_centers(centers).flatten(1).amin(-1)
-        margin = margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
-        tau = per_state.new_full(per_state.shape, margin)
-        if boundary_depth > 0:
-            M = per_state.shape[1]
-            s = torch.arange(1, M + 1, dtype=per_state.dtype, device=per_state.device) / (M + 1)      # (M,)
-            ends = problem.boundary_clearance()
-            for name, dist in (("start", s), ("goal", 1 - s)):
-                ce = ends[name].to(per_state)[:, None]                                                  # (B, 1)
-                tight = (ce < margin) & (ce >= -boundary_depth)
-                fade = (dist / boundary_fade).clamp(max=1.0)[None]
-                tau_e = ce - 1e-4 + (margin - ce + 1e-4) * fade
-                tau = torch.where(tight, torch.minimum(tau, tau_e), tau)
-        clear = per_state.amin(-1)
-        ok = (per_state >= tau).all(-1)
+        selfc = None
+        if self_factor is not None:
+            pair = self_factor.signed_distance_from_centers(centers)          # (B, M, P)
+            if pair.shape[-1]:
+                tau_p = _tolerance(pair, {k: self_factor.signed_distance_from_centers(c) for k, c in ends_c.items()},
+                                   0.0, boundary_depth, boundary_fade)
+                ok = ok & (pair >= tau_p).flatten(1).all(-1)
+                selfc = pair.flatten(1).amin(-1)
+            else:
+                selfc = pair.new_full((B,), float("inf"))
     passed = ok & (viol <= limit_tol)
-    if selfc is not None:
-        passed = passed & (selfc >= 0)
     return CheckBatch(clear, viol, selfc, passed)
 
 
@@ -429,9 +469,9 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
 
     def run(name, pl, prob, mean, prec=None):
         ts = time.perf_counter()
-        r = pl.solve(prob, init_mean=mean, init_precision=prec)
+        r = _limited(pl, time_left()).solve(prob, init_mean=mean, init_precision=prec)
         check = own_check(prob, r.mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
-                          st.boundary_fade)
+                          st.boundary_fade, st.check_clearance)
         first = sum(len(x[0].mean) for x in rounds)
         stages.append(Stage(name, (first, first + len(r.mean)), r.iterations, time.perf_counter() - ts,
                             int(check.passed.sum())))
@@ -449,13 +489,11 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         return pol, check
 
     # with the start or the goal itself in collision (with an obstacle or with the robot itself)
-    # no plan can pass the own check: plan once; a tight end (in contact with an obstacle by at most
-    # boundary_depth, clear of itself) is tolerated by the own check
+    # no plan can pass the own check: plan once; a tight end (its spheres in contact with an obstacle
+    # or with each other by at most boundary_depth) is tolerated by the own check
     boundary_clear = problem.boundary_clear()
-    ends = problem.boundary_clearance()
-    self_clear = all(bool((c >= 0).all()) for c in problem.boundary_self_clearance().values())
-    ends_ok = boundary_clear or (self_clear and st.boundary_depth > 0 and
-                                 all(bool((c >= -st.boundary_depth).all()) for c in ends.values()))
+    ends = list(problem.boundary_clearance().values()) + list(problem.boundary_self_clearance().values())
+    ends_ok = boundary_clear or (st.boundary_depth > 0 and all(bool((c >= -st.boundary_depth).all()) for c in ends))
     rounds_allowed = st.restarts + 1 if ends_ok else 1
     for rnd in range(rounds_allowed):
         if rnd > 0 and time_left() <= 0:
@@ -477,7 +515,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         if bool(check.passed.any()):
             break
     if st.map_rescue and ends_ok and not bool(rounds[-1][1].passed.any()) and time_left() > 0:
-        rounds.append(_map_rescue(run, problem, planner, st, round0_init))
+        rounds.append(_map_rescue(run, problem, planner, st, round0_init, time_left()))
     last, last_check = rounds[-1]
     ok = last_check.passed
     total = last.costs["total"]
@@ -520,13 +558,14 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     return (raw, raw_check) if bool(raw_check.passed.any()) else (res, check)
 
 
-def _map_rescue(run, problem, planner, st, x0):
+def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
     """Laplace-initialised GVI: the MAP of the same factor graph from x0 (Gauss–Newton /
-    Levenberg–Marquardt, GPMP2's solver), then GVI from μ = MAP, Λ = GN Hessian / T."""
+    Levenberg–Marquardt, GPMP2's solver, for at most ``seconds``), then GVI from μ = MAP,
+    Λ = GN Hessian / T (in what is left of the time budget)."""
     from .gpmp2 import GPMP2
     from .linalg import BlockTridiag
     ts = time.perf_counter()
-    gn = GPMP2().solve(problem, init_mean=x0)
+    gn = _limited(GPMP2(), seconds).solve(problem, init_mean=x0)
     T = st.map_temperature
     lap = BlockTridiag(gn.precision.diag / T, gn.precision.lower / T)
     res, check = run("map rescue", _replace(planner, T, st.map_iterations), problem, gn.mean, lap)
@@ -555,6 +594,17 @@ def _concat(results) -> PlanResult:
                       converged=torch.cat([r.converged for r in results]), iterations=first.iterations,
                       problem=first.problem, temperature=results[-1].temperature, wall_time=0.0,
                       settings=dict(first.settings), cov_lower=lower)
+
+
+def _limited(solver, seconds: float):
+    """``solver`` (a GVIPlanner or GPMP2) with its ``time_limit`` lowered to ``seconds`` (at least
+    1 ms: a stage that starts always makes one iteration); unchanged when ``seconds`` is inf."""
+    if seconds == float("inf"):
+        return solver
+    limit = max(float(seconds), 1e-3)
+    if solver.time_limit is not None:
+        limit = min(limit, solver.time_limit)
+    return replace(solver, time_limit=limit)
 
 
 def _replace(planner, T, iterations, **changes):

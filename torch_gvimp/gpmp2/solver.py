@@ -94,6 +94,8 @@ class GPMP2:
         min_damping, max_damping: bounds on λ (an element whose λ exceeds the maximum stops).
         num_threads: torch threads during the solve (None: one thread for small CPU problems).
         progress: show a tqdm bar; callback: called as callback(it, x, costs) after each iteration.
+        time_limit: seconds after which a solve stops iterating, at the end of the iteration that
+            crossed it (None: no limit).
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -113,11 +115,13 @@ class GPMP2:
     tol: float = 1e-8
     num_threads: int | None = None
     progress: bool = False
+    time_limit: float | None = None
     callback: object = field(default=None, repr=False)
 
     def __post_init__(self):
         c = checks
         c.integer("iterations", self.iterations, 0, c.MAX_ITERATIONS, "Levenberg–Marquardt iterations", 50)
+        c.optional_positive("time_limit", self.time_limit, "seconds a solve may iterate (or None for no limit)", 2.5)
         c.positive("damping", self.damping, "initial Levenberg–Marquardt damping λ", "1.0e-5")
         c.positive("damping_up", self.damping_up, "λ factor after a rejected step", 10)
         c.positive("damping_down", self.damping_down, "λ divisor after an accepted step", 10)
@@ -194,7 +198,7 @@ class GPMP2:
                 bar.update(1)
             if self.callback is not None:
                 self.callback(it, x, cost)
-            if bool(done.all()):
+            if bool(done.all()) or (self.time_limit is not None and time.perf_counter() - t0 >= self.time_limit):
                 break
         if bar is not None:
             bar.close()

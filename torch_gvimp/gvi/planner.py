@@ -54,6 +54,9 @@ class GVIPlanner:
         num_threads: torch threads during the solve (None: one thread for small CPU problems, see
             :mod:`torch_gvimp.threads`; 0: leave torch's setting).
         callback: called as callback(it, mean, precision, evaluation) after every iteration.
+        time_limit: seconds after which a solve stops iterating, at the end of the iteration that
+            crossed it (None: no limit; ``differentiable`` solves ignore it, so autograd always
+            sees the same iterations).
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -79,10 +82,12 @@ class GVIPlanner:
     chunk_nodes: int = DEFAULT_CHUNK_NODES
     progress: bool = False
     num_threads: int | None = None
+    time_limit: float | None = None
     callback: object = field(default=None, repr=False)
 
     def __post_init__(self):
         c = checks
+        c.optional_positive("time_limit", self.time_limit, "seconds a solve may iterate (or None for no limit)", 2.5)
         c.positive("temperature", self.temperature, "the temperature T of the first phase", 10)
         c.optional_positive("high_temperature", self.high_temperature,
                             "the temperature of the re-planning phase (or None to stay at temperature)", 100)
@@ -200,6 +205,9 @@ class GVIPlanner:
                 self.callback(it, mean, prec, ev)
             if not self.differentiable and bool(converged.all()) and (
                     self.high_temperature is None or it + 1 >= self.low_temp_iterations):
+                break
+            if (not self.differentiable and self.time_limit is not None
+                    and time.perf_counter() - t0 >= self.time_limit):
                 break
         if bar is not None:
             bar.close()

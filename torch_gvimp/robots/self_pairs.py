@@ -157,18 +157,62 @@ def adjacent_link_pairs(robot) -> set[frozenset]:
     return adj
 
 
-def sphere_pairs(robot, link_pairs: Iterable[Sequence[str]]) -> torch.Tensor:
+#: a sphere overlapping another link's spheres in at least this share of random configurations is
+#: not checked against that link (:func:`sphere_pairs`)
+SPHERE_ALWAYS_FRACTION = 0.5
+#: random configurations of that test (seeded, cached per robot)
+SPHERE_ALWAYS_SAMPLES = 1000
+
+
+def _sphere_overlap_fraction(robot, a: str, b: str, index: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """(share of random configurations in which each sphere of link a overlaps some sphere of link
+    b (|a|,), the same for b against a (|b|,)), on SPHERE_ALWAYS_SAMPLES seeded samples."""
+    cache = robot.__dict__.setdefault("_sphere_overlap_cache", {})
+    if "centers" not in cache:
+        q = _sample_configurations(robot, SPHERE_ALWAYS_SAMPLES, DEFAULT_SEED)
+        with torch.no_grad():
+            cache["centers"] = robot.sphere_centers(q).to(torch.float64)
+            cache["radii"] = robot.sphere_radii(q).to(torch.float64)
+    key = (a, b)
+    if key not in cache:
+        c, r = cache["centers"], cache["radii"]
+        ia, ib = index[a], index[b]
+        gap = torch.cdist(c[:, ia], c[:, ib]) - r[ia][:, None] - r[ib][None, :]          # (samples, |a|, |b|)
+        hit = gap < 0
+        cache[key] = (hit.any(2).to(torch.float64).mean(0), hit.any(1).to(torch.float64).mean(0))
+    return cache[key]
+
+
+def sphere_pairs(robot, link_pairs: Iterable[Sequence[str]], always_fraction: float | None = SPHERE_ALWAYS_FRACTION
+                 ) -> torch.Tensor:
     """(P, 2) int64: every sphere of one link against every sphere of the other, for each link
-    pair, sorted (i < j, then lexicographically)."""
+    pair, sorted (i < j, then lexicographically).
+
+    MoveIt's "Always" rule at the level of spheres (``always_fraction``, None: off): a sphere that
+    overlaps the other link's spheres in at least that share of random configurations is not
+    checked against that link. Where two links pass within a centimetre or two of each other, a
+    fitted sphere bulging past its link overlaps the other link in most configurations, which
+    would forbid most of the arm's range: the UR5's shoulder-end sphere of the upper arm lies on
+    the shoulder-lift axis above the base plate and overlaps the base's spheres in 70 % of them,
+    while on the meshes the two links touch in 3 % (the tube of the upper arm swinging down past
+    the base, which the tube's own spheres still check)."""
     names = _sphere_links(robot)
     index: dict[str, list[int]] = {}
     for k, l in enumerate(names):
         index.setdefault(l, []).append(k)
+    link_pairs = [tuple(p) for p in link_pairs]
+    dropped: set = set()
+    if always_fraction is not None:
+        for a, b in link_pairs:
+            fa, fb = _sphere_overlap_fraction(robot, a, b, index)
+            dropped |= {(index[a][k], b) for k in torch.nonzero(fa >= always_fraction).flatten().tolist()}
+            dropped |= {(index[b][k], a) for k in torch.nonzero(fb >= always_fraction).flatten().tolist()}
     rows = []
     for a, b in link_pairs:
         for i in index[a]:
             for j in index[b]:
-                rows.append((min(i, j), max(i, j)))
+                if (i, b) not in dropped and (j, a) not in dropped:
+                    rows.append((min(i, j), max(i, j)))
     if not rows:
         return torch.zeros(0, 2, dtype=torch.int64)
     return torch.tensor(sorted(set(rows)), dtype=torch.int64)
