@@ -317,6 +317,48 @@ def summarise(records: list) -> dict:
     return out
 
 
+def summary_of(records: list, robots, families, methods) -> dict:
+    """{robot: {family: {method: :func:`summarise` of its records}}} in the given orders."""
+    out = {}
+    for robot in robots:
+        out[robot] = {}
+        for fam in families:
+            per = {}
+            for m in methods:
+                rs = [r for r in records if r["robot"] == robot and r["family"] == fam and r["method"] == m]
+                if rs:
+                    per[m] = summarise(rs)
+            if per:
+                out[robot][fam] = per
+    return out
+
+
+def failure_line(records: list, method: str = "gvi") -> str:
+    """How the method's failures went: how many, how long they took, and how many plans the
+    planner handed out as passing its own check that the mesh judge refused."""
+    rs = [r for r in records if r["method"] == method]
+    failed = [r["time_s"] for r in rs if not r.get("env_self")]
+    wrong = sum(bool(r.get("own_check")) and not r.get("env_self") for r in rs)
+    times = (f"; failure times (s): median {statistics.median(failed):.2f}, max {max(failed):.2f}" if failed else "")
+    return (f"{method}: {len(rs)} problems, {len(failed)} failed{times}; passed its own check but refused by "
+            f"the mesh judge: {wrong}")
+
+
+def tables_from(paths, out: Path | None = None, log=print) -> str:
+    """The table of ``records.jsonl`` files of several runs on the same problems (pieces of one
+    benchmark, e.g. OMPL and GVI-MP run apart), in the orders of ROBOTS, FAMILIES and METHODS."""
+    records = [json.loads(line) for p in paths for line in Path(p).read_text().splitlines() if line.strip()]
+    robots = [r for r in bs.ROBOTS if any(x["robot"] == r for x in records)]
+    fams = [f for f in bs.FAMILIES if any(x["family"] == f for x in records)]
+    methods = [m for m in METHODS if any(x["method"] == m for x in records)]
+    text = markdown(summary_of(records, robots, fams, methods), {})
+    text += "\n" + "\n".join("- " + failure_line(records, m) for m in methods if m != "ompl") + "\n"
+    if out is not None:
+        Path(out).write_text(text)
+    log(text)
+    return text
+
+
 def markdown(summary: dict, notes: dict) -> str:
     lines = []
     for robot, fams in summary.items():
@@ -387,16 +429,7 @@ def run(args, log=print) -> dict:
             # every record so far, so an interrupted run keeps what it measured
             (out_dir / "records.jsonl").open("a").write("".join(json.dumps(r, default=float) + "\n"
                                                               for r in records[-len(args.methods):]))
-    for robot in args.robots:
-        summary[robot] = {}
-        for fam in args.families:
-            per = {}
-            for m in args.methods:
-                rs = [r for r in records if r["robot"] == robot and r["family"] == fam and r["method"] == m]
-                if rs:
-                    per[m] = summarise(rs)
-            if per:
-                summary[robot][fam] = per
+    summary = summary_of(records, args.robots, args.families, args.methods)
     seen = (f"an SDF grid of {args.cell * 100:g} cm cells holding the exact distances at its nodes"
             if args.scene_model == "grid" else "exact primitive distances (PrimitiveSDF, no grid)")
     table = (f"GVI-MP and GPMP2 see the scene as {seen} (scene_to_planner; the time includes building it). OMPL's validity "
@@ -444,6 +477,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--strategy", nargs="*", default=None, metavar="FIELD=VALUE",
                    help="Strategy fields of GVI-MP's plan_with_defaults overridden (ablations), e.g. global_seeds=false")
+    p.add_argument("--tables-from", nargs="+", default=None, metavar="RECORDS",
+                   help="only write the table of these records.jsonl files (runs in pieces) to <out>/table.md")
     p.add_argument("--problem", nargs="*", default=None, metavar="FIELD=VALUE",
                    help="Problem keyword arguments of GVI-MP overridden (ablations), e.g. qc=0.2")
     p.add_argument("--planner", nargs="*", default=None, metavar="FIELD=VALUE",
@@ -457,6 +492,10 @@ def main(argv=None):
         args.problems = min(args.problems, 2)
         args.ompl_timeout = min(args.ompl_timeout, 1.0)
         args.cell = max(args.cell, 0.02)
+    if args.tables_from:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        tables_from(args.tables_from, Path(args.out) / "table.md")
+        return
     if args.threads:
         torch.set_num_threads(args.threads)
     run(args)

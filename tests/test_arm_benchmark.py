@@ -114,6 +114,12 @@ def test_fast_mode_runs_end_to_end(tmp_path):
     ab.main(["--fast", "--load", str(out / "problems.json"), "--robots", "erd_ur5", "--families", "box",
              "--methods", "ompl", "--out", str(again)])
     assert json.loads((again / "results.json").read_text())["records"][0]["index"] == problems[0]["index"]
+    # runs in pieces merge into one table: the OMPL row of the second run and the GP rows of the first
+    merged = tmp_path / "merged"
+    ab.main(["--tables-from", str(out / "records.jsonl"), str(again / "records.jsonl"), "--out", str(merged)])
+    text = (merged / "table.md").read_text()
+    assert text.count("| box | ompl | 2 |") == 1 and "| box | gvi | 1 |" in text
+    assert "gvi: 1 problems" in text and "refused by the mesh judge" in text
 
 
 def test_strategy_overrides_are_parsed_into_strategy_fields():
