@@ -132,3 +132,15 @@ def test_a_solve_stops_at_its_time_limit(maze):  # noqa: F811
     assert tg.GPMP2(iterations=30, time_limit=1e-9).solve(maze).iterations == 1
     with pytest.raises(tg.checks.SettingError, match="time_limit"):
         tg.GVIPlanner(time_limit=0.0)
+
+
+def test_the_global_search_tolerates_as_deep_an_end_as_the_strategy():
+    """A goal 3 cm into the wall: the RRT seeds find no valid goal at SphereValidity's default
+    depth (2 cm) and find a path at the strategy's boundary_depth, which plan_with_defaults passes."""
+    from torch_gvimp.seeding import global_seed_means
+    p = wall_problem(0.97)
+    assert float(p.boundary_clearance()["goal"]) == pytest.approx(-0.03, abs=2e-3)
+    assert global_seed_means(p, 2, torch.Generator().manual_seed(0), 1.0) is None
+    found = global_seed_means(p, 2, torch.Generator().manual_seed(0), 1.0, boundary_depth=0.08)
+    assert found is not None and found.shape == (2, p.n_states, p.state_dim)
+    assert torch.allclose(found[:, -1, :2], p.goal_state[:, :2].expand(2, -1))

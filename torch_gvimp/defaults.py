@@ -546,7 +546,7 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     budget = min(st.global_budget, seconds)
     if budget <= 0:
         return None
-    g = global_seed_means(problem, K, generator, budget)
+    g = global_seed_means(problem, K, generator, budget, boundary_depth=st.boundary_depth)
     if g is None:
         return None
     pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)

@@ -148,7 +148,8 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
             32), ``max_nodes`` (default 32768), ``shortcut_rounds`` (default 20) and ``local``
             (share of samples drawn near the growing tree, default 0.5: on four WAM cage goals
             plain RRT-Connect found no way in within 15 s, with half the samples local it found
-            two).
+            two), ``boundary_depth`` (the deepest contact of a start or goal the validity
+            tolerates, :class:`~torch_gvimp.seeding.SphereValidity`'s default 0.02 m).
 
     Returns:
         (k, N, D) means in the problem's dtype/device, the searched ones first, or None when no
@@ -161,15 +162,17 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         raise ValueError(f"global_seed_means seeds one start/goal pair; this problem has {problem.batch_size}")
     t0 = time.perf_counter()
     st = seed_settings(problem)
-    extra = {key: settings.pop(key) for key in ("batch", "max_nodes", "shortcut_rounds", "local") if key in settings}
+    names = ("batch", "max_nodes", "shortcut_rounds", "local", "boundary_depth")
+    extra = {key: settings.pop(key) for key in names if key in settings}
     unknown = set(settings) - set(st)
     if unknown:
-        raise ValueError(f"unknown setting(s) {sorted(unknown)}; known: {sorted(st) + ['batch', 'max_nodes', 'shortcut_rounds', 'local']}")
+        raise ValueError(f"unknown setting(s) {sorted(unknown)}; known: {sorted(st) + list(names)}")
     st.update(settings)
     batch, max_nodes = extra.get("batch", 32), extra.get("max_nodes", 32768)
     n = problem.dof
     start, goal = problem.start_state[0, :n], problem.goal_state[0, :n]
-    checks = [sphere_validity(problem, m, boundary_radius=st["boundary_radius"])
+    depth = {} if "boundary_depth" not in extra else {"boundary_depth": extra["boundary_depth"]}
+    checks = [sphere_validity(problem, m, boundary_radius=st["boundary_radius"], **depth)
               for m in dict.fromkeys([st["margin"], st["fallback_margin"]])]
     checks = [v for v in checks if bool(v(torch.stack([start, goal])).all())]
     if not checks:
