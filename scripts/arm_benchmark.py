@@ -19,11 +19,12 @@ checked pair of links touches.
 Methods:
 
 - ``gvi``: :func:`torch_gvimp.defaults.plan_with_defaults` (K seeds, its own check, polish,
-  restarts, MAP rescue) on a :class:`~torch_gvimp.Problem` with the robot's library defaults; the
-  plan handed out (``settings["best_index"]``) is judged at its support states and 10
+  restarts, global RRT seeds, MAP rescue) on a :class:`~torch_gvimp.Problem` with the robot's
+  library defaults (``--strategy``/``--problem``/``--planner FIELD=VALUE`` override them, for
+  ablations); the plan handed out (``report.best_index``) is judged at its support states and 10
   GP-interpolated states per segment (the judge's own interpolation).
 - ``gpmp2``: :class:`~torch_gvimp.GPMP2` with its defaults from the same K initial means
-  (:func:`~torch_gvimp.defaults.initial_seeds`, same generator seed); the lowest MAP cost is judged
+  (:func:`torch_gvimp.seeds.for_strategy`, same generator seed); the lowest MAP cost is judged
   the same way.
 - ``ompl``: RRTConnect (OMPL 2.0) in the joint-limit box, the judge as the state validity checker
   (env + self + limits), motions checked at OMPL's discrete resolution (``--ompl-step`` rad apart),
@@ -49,8 +50,11 @@ that path, so the comparison favours OMPL if anything. Both are exact integrals 
 Output: ``<out>/results.json`` (settings, every problem's record per method, with the plan judged:
 GVI-MP/GPMP2 ``mean`` (N, 2n) and ``dt``, OMPL ``path`` (waypoints)) and
 ``<out>/table.md`` (per robot, family and method: success env / env+self, OMPL's at 1 s and 5 s,
-median and p90 time, median path length and smoothness over the successful plans). Wall times
-depend on what else runs on the machine.
+median and p90 time, median path length and smoothness over the successful plans), and
+``<out>/records.jsonl`` (one record per line, written as the run goes, so an interrupted run keeps
+what it measured). ``--tables-from RECORDS...`` writes one table from the records of runs made in
+pieces (e.g. OMPL and the GP planners run apart on the same ``problems.json``). Wall times depend
+on what else runs on the machine.
 """
 from __future__ import annotations
 

@@ -408,8 +408,10 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     """GVI-MP with the library defaults: K seeds, own dense check, polish, restarts, selection.
 
     Round r = 0, 1, …, ``restarts`` (a round runs only while no seed has passed yet, and only
-    round 0, without polish, when the start or the goal itself collides on the SDF grid or with
-    itself, :meth:`~torch_gvimp.Problem.boundary_clear`: then no plan can pass):
+    round 0, without polish, when the start or the goal itself is deeper than the strategy's
+    ``boundary_depth`` into the scene or into itself, :meth:`~torch_gvimp.Problem.boundary_clearance`
+    and :meth:`~torch_gvimp.Problem.boundary_self_clearance`: then no plan can pass; each stage
+    gets ``time_limit`` = what is left of ``time_budget``):
 
     1. plan K seeds in one batch (round 0: ``init_mean`` or :func:`torch_gvimp.seeds.for_strategy`, the straight line
        first; later rounds: K fresh seeds, the straight line left out) with ``planner``;
