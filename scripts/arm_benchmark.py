@@ -229,7 +229,7 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
         best, own = _handed_out(res)
     else:
         K = tgd.default_seeds(side.robot)
-        kw = tgd.gpmp2_defaults(side.robot) if hasattr(tgd, "gpmp2_defaults") else {}
+        kw = tgd.gpmp2_defaults(side.robot)
         res = tg.GPMP2(**kw).solve(problem, init_mean=_initial_means(problem, K, gen))
         best = int(torch.argmin(res.costs["total"]))
         check = tgd.own_check(problem, res.mean[best:best + 1])

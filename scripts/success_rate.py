@@ -196,7 +196,7 @@ def run_gvi(problem, K: int, gen_seed: int, strategy=None):
 def run_gpmp2(problem, K: int, gen_seed: int, solver=None):
     """GPMP2 with K seeds (the initial means GVI-MP starts from); the lowest MAP cost is selected."""
     gen = torch.Generator().manual_seed(gen_seed)
-    solver = solver or tg.GPMP2()
+    solver = solver or tg.GPMP2(**tgd.gpmp2_defaults(problem.robot))
     t0, c0 = time.perf_counter(), time.process_time()    # the seeds' construction is timed for both
     res = solver.solve(problem, init_mean=tg.seeds.for_strategy(problem, K, gen, tgd.strategy_defaults(problem.robot)))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0

@@ -14,6 +14,7 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
 - :func:`problem_defaults` → :class:`~torch_gvimp.Problem` keyword arguments,
 - :func:`planner_defaults` → :class:`~torch_gvimp.GVIPlanner` keyword arguments,
 - :func:`default_seeds` → K, :func:`strategy_defaults` → the :class:`Strategy` below,
+- :func:`gpmp2_defaults` → :class:`~torch_gvimp.GPMP2` keyword arguments (the MAP baseline),
 - :func:`plan_with_defaults` → the plan:
 
 1. K seeds in one batch (:func:`torch_gvimp.seeds.for_strategy`): the straight line, GP-bridge perturbations and GP
@@ -45,7 +46,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import NamedTuple
 
 import torch
@@ -57,7 +58,7 @@ from .result import OwnCheck, PlanReport, PlanResult, Stage
 from .seeds import for_strategy
 
 __all__ = ["robot_kind", "KINDS", "layers", "problem_defaults", "planner_defaults", "default_seeds",
-           "strategy_defaults", "Strategy", "plan_with_defaults", "own_check", "CheckBatch", "dense_states",
+           "strategy_defaults", "gpmp2_defaults", "Strategy", "plan_with_defaults", "own_check", "CheckBatch", "dense_states",
            "with_interpolation"]
 
 
@@ -175,14 +176,16 @@ MAX_SEEDS = 4_096
 @dataclass(frozen=True)
 class KindDefaults:
     """The defaults of one robot kind: :class:`~torch_gvimp.Problem` and
-    :class:`~torch_gvimp.GVIPlanner` keyword arguments, the :class:`Strategy`, and whether they win
+    :class:`~torch_gvimp.GVIPlanner` keyword arguments, the :class:`Strategy`, whether they win
     over a shipped scene's suggestions (``over_scene``: True for 3-D arms, whose tuned settings
-    were chosen by ``scripts/success_rate.py`` on hard problems of their scene)."""
+    were chosen by ``scripts/success_rate.py`` on hard problems of their scene), and the
+    :class:`~torch_gvimp.GPMP2` keyword arguments of the MAP baseline (``gpmp2``)."""
 
     problem: dict
     planner: dict
     strategy: Strategy
     over_scene: bool = False
+    gpmp2: dict = field(default_factory=dict)
 
 
 #: THE table of defaults, one row per robot kind; the CLI, problem files, shipped scenes
@@ -193,7 +196,10 @@ KINDS = {
                      limit_margin=0.05),
         planner=dict(temperature=10.0, high_temperature=30.0, low_temp_iterations=10, iterations=14, step_size=0.35,
                      backtracks=10, init_precision=20.0, quadrature="sphere3"),
-        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=20.0), over_scene=True),
+        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=20.0), over_scene=True,
+        # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
+        # to 0.002 (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
+        gpmp2=dict(prior_scale=0.002 / 0.8)),
     "arm2d": KindDefaults(
         problem=dict(n_states=30, total_time=8.0, qc=1.0, sigma_obs=0.002, epsilon=0.035, interpolation=0,
                      limit_margin=0.05),
@@ -250,6 +256,11 @@ def planner_defaults(robot, scene=None) -> dict:
     for _, _, planner in layers(robot, scene):
         out.update(planner)
     return out
+
+
+def gpmp2_defaults(robot) -> dict:
+    """:class:`~torch_gvimp.GPMP2` keyword arguments for this robot (the MAP baseline), a fresh dict."""
+    return dict(KINDS[robot_kind(robot)].gpmp2)
 
 
 def strategy_defaults(robot) -> Strategy:

@@ -331,7 +331,8 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
         V.fail(pt_l, f"unknown planner {pt_v!r}; use gvi (GVI-MP, the default) or gpmp2 (the MAP baseline)")
     gvi_t, gpmp2_t = S.gvi_settings(), S.gpmp2_settings()
     table, other = (gvi_t, ("gpmp2", gpmp2_t)) if ptype == "gvi" else (gpmp2_t, ("gvi", gvi_t))
-    pl_layers = [(o, pl) for o, _, pl in layers] if ptype == "gvi" else []
+    pl_layers = ([(o, pl) for o, _, pl in layers] if ptype == "gvi"
+                 else [("default", defaults.gpmp2_defaults(robot))])
     pl_kw, pl_lab = _layered("planner", table, pl_layers, values, labs, over, olabels, f"{ptype} planner setting", other)
     planner = _build(GVIPlanner if ptype == "gvi" else GPMP2, pl_kw, pl_lab, "planner")
 

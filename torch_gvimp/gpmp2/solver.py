@@ -29,13 +29,13 @@ from ..threads import thread_budget
 __all__ = ["GPMP2", "map_cost"]
 
 
-def map_cost(problem, x: torch.Tensor) -> dict:
+def map_cost(problem, x: torch.Tensor, prior_scale: float = 1.0) -> dict:
     """MAP cost parts at trajectories x (B, N, D): prior, collision (and other state-factor
-    names), total = their sum. dict of (B,) tensors."""
+    names), total = prior_scale · prior + the others. dict of (B,) tensors."""
     out = {"prior": problem.prior_cost(x)}
     for k, v in problem.state_cost(x).items():
         out[k] = out.get(k, 0) + v
-    out["total"] = sum(out.values())
+    out["total"] = sum(v * prior_scale if k == "prior" else v for k, v in out.items())
     return out
 
 
@@ -56,7 +56,7 @@ def _residual_jacobian(factor, z: torch.Tensor):
     return e.detach(), grads.permute(1, 0, 2)
 
 
-def _gauss_newton_terms(problem, f, x, centers=None):
+def _gauss_newton_terms(problem, f, x, centers=None, scale=1.0):
     """(factor, JᵀW e (B, N−1, J, r), JᵀW J (B, N−1, J, r, r)) of a least-squares state factor at
     its taps, ψ = ½ W ‖e‖² (the factor's ``error`` and ``weight``).
 
@@ -78,7 +78,7 @@ def _gauss_newton_terms(problem, f, x, centers=None):
         e, Jz = _residual_jacobian(f, zf)
     e = e.reshape(*shape, -1) * mask[..., None]
     Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
-    W = torch.as_tensor(f.weight, dtype=x.dtype, device=x.device)
+    W = torch.as_tensor(f.weight, dtype=x.dtype, device=x.device) * scale
     return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
 
 
@@ -96,6 +96,11 @@ class GPMP2:
         progress: show a tqdm bar; callback: called as callback(it, x, costs) after each iteration.
         time_limit: seconds after which a solve stops iterating, at the end of the iteration that
             crossed it (None: no limit).
+        prior_scale: the MAP objective is ``prior_scale`` × the linear factors (GP prior, start
+            and goal) + the state factors; 1 is the problem's own factor graph. GPMP2's balance
+            of smoothness against clearance: a MAP has no entropy term to keep it off the
+            obstacles, so a prior tuned stiff for GVI-MP makes it cut corners;
+            :func:`torch_gvimp.defaults.gpmp2_defaults` gives the per-robot value.
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -116,12 +121,14 @@ class GPMP2:
     num_threads: int | None = None
     progress: bool = False
     time_limit: float | None = None
+    prior_scale: float = 1.0
     callback: object = field(default=None, repr=False)
 
     def __post_init__(self):
         c = checks
         c.integer("iterations", self.iterations, 0, c.MAX_ITERATIONS, "Levenberg–Marquardt iterations", 50)
         c.optional_positive("time_limit", self.time_limit, "seconds a solve may iterate (or None for no limit)", 2.5)
+        c.positive("prior_scale", self.prior_scale, "weight of the GP prior in the MAP objective", 1.0)
         c.positive("damping", self.damping, "initial Levenberg–Marquardt damping λ", "1.0e-5")
         c.positive("damping_up", self.damping_up, "λ factor after a rejected step", 10)
         c.positive("damping_down", self.damping_down, "λ divisor after an accepted step", 10)
@@ -137,11 +144,14 @@ class GPMP2:
                                        if f.name not in ("callback", "progress")}}
 
     def gauss_newton(self, problem, x: torch.Tensor):
-        """g (B, N, D) and the Gauss–Newton H (BlockTridiag) at trajectories x (B, N, D)."""
+        """g (B, N, D) and the Gauss–Newton H (BlockTridiag) of the MAP objective (with
+        ``prior_scale``) at trajectories x (B, N, D)."""
         centers: dict = {}                  # sphere centres and ∂c/∂q, once per robot for this x
-        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x, centers)
+        s = float(self.prior_scale)
+        # assembled as (the objective) / s, the prior's own scale, then scaled back
+        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x, centers, 1.0 / s)
                                                for f in problem.state_factors))
-        return g, BlockTridiag(diag, lower)
+        return (g, BlockTridiag(diag, lower)) if s == 1.0 else (s * g, BlockTridiag(s * diag, s * lower))
 
     def solve(self, problem, init_mean: torch.Tensor | None = None, seeds: int = 1, generator=None,
               seed_std: float = 1.0) -> PlanResult:
@@ -165,7 +175,7 @@ class GPMP2:
         if problem.batch_size not in (1, B):
             problem = problem.repeat(B // problem.batch_size)
         lam = torch.full((B,), self.damping, dtype=x.dtype, device=x.device)
-        cost = map_cost(problem, x)
+        cost = map_cost(problem, x, self.prior_scale)
         hist = {k: [v.detach()] for k, v in cost.items()}
         hist["damping"] = [lam.clone()]
         done = torch.zeros(B, dtype=torch.bool, device=x.device)
@@ -181,7 +191,7 @@ class GPMP2:
             dx = -damped.solve(g)
             dx = torch.where(torch.isfinite(dx), dx, torch.zeros_like(dx))
             x_new = x + dx
-            c_new = map_cost(problem, x_new)
+            c_new = map_cost(problem, x_new, self.prior_scale)
             better = (c_new["total"] < cost["total"]) & ~done
             rel = (cost["total"] - c_new["total"]) / cost["total"].abs().clamp_min(1e-30)
             x = torch.where(better[:, None, None], x_new, x)
