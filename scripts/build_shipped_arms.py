@@ -45,9 +45,34 @@ ERD = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "examp
 TOLERANCE = 0.01          # m: surface points may lie this far outside the sphere union
 TOLERANCE_HAND = 0.005    # m: the same for the Panda's hand and fingers (2 cm wide parts)
 HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+#: links fitted with no tolerance at all: the UR5's wrists, which the tight forearm tube meets
+#: (with 1 cm, plans clear on spheres touched the forearm on the meshes by up to 1 cm)
+EXACT_LINKS = ("wrist_1_link", "wrist_2_link", "wrist_3_link")
 MAX_SPHERES = 7           # per link
 MIN_IMPROVEMENT = 0.02    # fit_spheres: relative volume decrease that buys one more sphere
 PI = math.pi
+#: The UR5's two tubes, measured on example-robot-data's meshes (in our link frames): the fitted
+#: spheres there bulged 1.5-2.2 cm past the tube, enough for the base and the upper arm (1.6 cm apart
+#: in the median configuration) to overlap on spheres in a quarter of all configurations. Each
+#: tube's fitted spheres (x in `replace`) give way to `count` spheres on its axis from x0 to x1,
+#: of radius sqrt(rho^2 + (s/2)^2) for spacing s, so that they cover the tube whole and bulge only
+#: 4-5 mm, plus the `extra` spheres bridging to the joint housings.
+UR5_TUBES = {
+    "upper_arm_link": dict(replace=(-0.40, -0.03), x0=-0.06, x1=-0.34, count=8, axis=(0.0, 0.1355), rho=0.05,
+                           extra=[(-0.375, 0.0, 0.1355, 0.058)]),
+    "forearm_link": dict(replace=(-0.37, -0.08), x0=-0.08, x1=-0.35, count=8, axis=(0.0, 0.0165), rho=0.038,
+                         extra=[]),
+}
+
+
+def tube_spheres(fitted: np.ndarray, replace, x0, x1, count, axis, rho, extra) -> np.ndarray:
+    """``fitted`` (k, 4) with the spheres whose centre x lies in ``replace`` exchanged for ``count``
+    spheres covering a tube of radius ``rho`` along x (its axis at y, z = ``axis``) from x0 to x1."""
+    lo, hi = replace
+    keep = [row for row in fitted if not lo <= row[0] <= hi]
+    r = math.hypot(rho, abs(x1 - x0) / (count - 1) / 2)
+    tube = [(float(x), axis[0], axis[1], r) for x in np.linspace(x0, x1, count)]
+    return np.asarray(keep + tube + list(extra), dtype=np.float64)
 
 # ------------------------------------------------------------------------------ kinematic tables
 # Franka Emika Panda, modified DH (Craig): (a_{i-1}, d_i, alpha_{i-1}) per joint, then the flange.
@@ -366,9 +391,11 @@ def build(name: str) -> None:
             left = spheres["panda_leftfinger"]
             spheres[link] = np.column_stack([-left[:, 0], -left[:, 1], left[:, 2], left[:, 3]])
         else:
-            tol = TOLERANCE_HAND if link in HAND_LINKS else TOLERANCE
+            tol = TOLERANCE_HAND if link in HAND_LINKS else 0.0 if link in EXACT_LINKS else TOLERANCE
             spheres[link] = sph.fit_spheres(parts, tolerance=tol, max_spheres=MAX_SPHERES,
                                             min_improvement=MIN_IMPROVEMENT)
+            if name == "ur5" and link in UR5_TUBES:
+                spheres[link] = tube_spheres(spheres[link], **UR5_TUBES[link])
         solid = sum(p.mesh.volume for p in parts)
         print(f"{name} {link}: {len(spheres[link])} spheres; collision {kind}, {volume / solid:.2f} x the volume")
     bare.write_text(write(geometry))
@@ -379,7 +406,12 @@ def build(name: str) -> None:
         header=(f"Collision spheres of the {name} ({total} spheres), in the link frames of {name}.urdf.\n"
                 f"Fitted by scripts/build_shipped_arms.py (fit_spheres, at most {MAX_SPHERES} per link) to\n"
                 f"example-robot-data's collision geometry: every surface point lies within {TOLERANCE} m\n"
-                f"of the union ({TOLERANCE_HAND} m on the Panda's hand and fingers)."),
+                f"of the union ({TOLERANCE_HAND} m on the Panda's hand and fingers)."
+                + ("\nThe tubes of upper_arm_link and forearm_link are spheres on their axes that cover them\n"
+                   "whole (UR5_TUBES), instead of fitted ones that bulged 1.5-2.2 cm past them; the wrist\n"
+                   f"links {', '.join(EXACT_LINKS)}, which the forearm tube meets, are fitted\n"
+                   "with no tolerance (every surface point inside the union)."
+                   if name == "ur5" else "")),
     )
     print(f"{name}: {total} spheres")
 

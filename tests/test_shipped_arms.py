@@ -45,7 +45,7 @@ UR5_LINKS = ["base_link", "shoulder_link", "upper_arm_link", "forearm_link",
 # Sphere coverage: every surface point of the reference collision geometry within this of the spheres.
 TOLERANCE = {"panda": 0.01, "ur5": 0.01}
 TOLERANCE_HAND = 0.005          # panda_hand and the fingers
-SPHERE_COUNT = {"panda": 37, "ur5": 29}
+SPHERE_COUNT = {"panda": 37, "ur5": 41}
 
 
 def _rot(axis: str, angle: float) -> np.ndarray:
@@ -364,7 +364,9 @@ def test_sphere_always_rule_drops_only_the_spheres_that_bulge_into_a_neighbour(a
     kept = {tuple(p) for p in sp.pairs.tolist()}
     base = [int(i) for i in np.flatnonzero(names == "base_link")]
     assert full - kept == {(b, 11) for b in base}
-    assert names[11] == "upper_arm_link" and any((b, 13) in kept for b in base)
+    assert names[11] == "upper_arm_link"
+    tube = [int(i) for i in np.flatnonzero(names == "upper_arm_link") if i != 11]
+    assert all((b, t) in kept for b in base for t in tube)
     # the rule's premise, on fresh samples: sphere 11 overlaps the base in most configurations
     q = torch.tensor(_random_q(ur5, 500, seed=777), dtype=F64)
     c, r = ur5.sphere_centers(q), ur5.radii
