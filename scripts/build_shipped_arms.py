@@ -252,7 +252,9 @@ def ur5_urdf(geometry: dict) -> str:
   tool0 with x out of the flange (ROS-Industrial).  No gripper.
   Limits: +-2 pi on every joint, +-pi on the elbow (Universal Robots' ROS description).
   Collision/visual: one box, cylinder or capsule (cylinder + end spheres) per link that
-  holds the link's collision mesh in example-robot-data.  Collision spheres for planning: spheres.yaml.
+  holds the link's collision mesh in example-robot-data; the base plate is a cylinder and the box
+  of its cable stub, checked exactly against the other links (tg.robots.load("ur5") passes
+  exact_links=["base_link"]).  Collision spheres for planning: spheres.yaml.
 -->
 <robot name="ur5">
 """
@@ -346,6 +348,45 @@ def hull_of_parts(parts: list[sph.GeometryPart]) -> tuple[str, float, list[tuple
     return min(candidates, key=lambda c: c[1])
 
 
+#: The UR5's base plate is checked exactly against the other links (``exact_links``): a cylinder about
+#: the base z axis holding every vertex within this distance of the axis, plus the bounding box of
+#: the others (the cable stub). Spheres cover the 2.4 cm thick plate badly: they reached 2.6 cm above
+#: it and 3 cm past its rim, into the upper arm's tube (1 cm away on the meshes).
+UR5_PLATE_RADIUS = 0.075
+
+
+def plate_of(parts: list[sph.GeometryPart], cut: float = UR5_PLATE_RADIUS) -> tuple[str, float, list[tuple]]:
+    """A z-axis cylinder through the link origin holding every vertex within ``cut`` of the axis,
+    and the axis-aligned box of the stub beyond it (those vertices, and the vertices of their angular
+    span within 10 % of the rim) and of the stub's radial projections 10 % inside the cylinder (so
+    that the two overlap); (kind, volume, URDF elements) as :func:`hull_of_parts`."""
+    v = np.concatenate([np.asarray(p.mesh.vertices) for p in parts])
+    rho = np.hypot(v[:, 0], v[:, 1])
+    disc, stub = v[rho <= cut], v[rho > cut]
+    r = float(np.hypot(disc[:, 0], disc[:, 1]).max()) + PAD
+    z0, z1 = float(disc[:, 2].min()) - PAD, float(disc[:, 2].max()) + PAD
+    out = [(f'<cylinder radius="{_num(round(r, 4))}" length="{_num(round(z1 - z0, 4))}"/>',
+            (0.0, 0.0, 0.5 * (z0 + z1)), (0.0, 0.0, 0.0))]
+    volume = math.pi * r * r * (z1 - z0)
+    if len(stub):
+        # the stub: the vertices beyond the cut and those of its angular span near the rim (where it
+        # meets the plate), with their radial projections inside the cylinder: the box reaches into it
+        ang = np.arctan2(v[:, 1], v[:, 0])
+        a = np.arctan2(stub[:, 1], stub[:, 0])
+        mid = np.arctan2(np.sin(a).mean(), np.cos(a).mean())
+        off = np.abs(np.angle(np.exp(1j * (ang - mid))))
+        span = np.abs(np.angle(np.exp(1j * (a - mid)))).max()
+        stub = v[(rho > cut) | ((off <= span) & (rho > 0.9 * cut))]
+        inner = stub.copy()
+        inner[:, :2] *= (0.9 * r / np.hypot(stub[:, 0], stub[:, 1]))[:, None]
+        both = np.concatenate([stub, inner])
+        lo, hi = both.min(0) - PAD, both.max(0) + PAD
+        size = hi - lo
+        out.append((f'<box size="{" ".join(_num(round(float(x), 4)) for x in size)}"/>', 0.5 * (lo + hi), (0.0, 0.0, 0.0)))
+        volume += float(np.prod(size))
+    return "cylinder and box", volume, out
+
+
 def _segment_distance(points, a, b):
     ab = b - a
     s = np.clip(((points - a) @ ab) / max(ab @ ab, 1e-18), 0.0, 1.0)
@@ -386,7 +427,10 @@ def build(name: str) -> None:
     for link in links:
         parts = [sph.GeometryPart(mesh=p.mesh.copy().apply_transform(offsets[link]), error=p.error)
                  for p in reference_parts(ref, link)]
-        kind, volume, geometry[link] = hull_of_parts(parts)
+        if name == "ur5" and link == "base_link":
+            kind, volume, geometry[link] = plate_of(parts)
+        else:
+            kind, volume, geometry[link] = hull_of_parts(parts)
         if link == "panda_rightfinger":   # the right finger is the left one turned by pi about z
             left = spheres["panda_leftfinger"]
             spheres[link] = np.column_stack([-left[:, 0], -left[:, 1], left[:, 2], left[:, 3]])

@@ -301,3 +301,89 @@ def test_plan_from_folded_start_ends_clear_of_itself(wam):
     m = tg.GPMP2(iterations=30).solve(on)
     assert "self_collision" in m.costs
     assert float(on.self_clearance(m.mean)) >= 0
+
+
+# ------------------------------------------------------------------------------ exact links
+class BallOverPlate(TwoSpheres):
+    """TwoSpheres whose sphere 0 lies on a link "plate" that is also an exact box (1 × 1 × 0.02 m
+    about the origin): the factor measures sphere 1 against the box, not against sphere 0."""
+
+    sphere_link_names = ["plate", "ball"]
+
+    def __init__(self):
+        super().__init__(a=0.0, radii=(0.2, 0.05))
+        from torch_gvimp.sdf.primitives import Box, PrimitiveSDF
+        self.exact_links = {"plate": PrimitiveSDF([Box(size=(1.0, 1.0, 0.02))])}
+
+    def sphere_centers(self, q):
+        q = self._check_q(q)
+        zero = torch.zeros_like(q[..., 0])
+        c0 = torch.stack([zero, zero, zero], -1)
+        c1 = torch.stack([0.3 + zero, zero, q[..., 0]], -1)        # above the plate at height q
+        return torch.stack([c0, c1], -2)
+
+
+def test_exact_link_rows_in_closed_form():
+    f = SelfCollisionFactor(BallOverPlate(), [[0, 1]], epsilon=0.05, sigma_self=1e-3)
+    assert f.pairs.shape == (0, 2) and f.num_pairs == 1
+    assert [(link, idx.tolist()) for link, _, idx in f.exact_rows] == [("plate", [1])]
+    q = torch.tensor([[0.11], [0.04], [0.0]], dtype=F64)
+    # ball 0.3 m from the plate's centre, inside its 0.5 m half width: distance to the plate = z − 0.01
+    want = torch.tensor([0.11 - 0.01 - 0.05, 0.04 - 0.01 - 0.05, -0.01 - 0.05], dtype=F64)
+    assert torch.allclose(f.signed_distance(q)[:, 0], want, atol=1e-12)
+    # sphere 0 (r 0.2 about the origin) would have said: ‖(0.3, 0, 0.11)‖ − 0.25 = 0.0695
+    assert float(f.signed_distance(q[:1])[0, 0]) == pytest.approx(0.05, abs=1e-12)
+    assert torch.allclose(f.hinge(q)[:, 0], torch.relu(0.05 - want))
+
+
+def test_exact_link_jacobian_matches_autograd():
+    robot = tg.robots.load("ur5")
+    f = SelfCollisionFactor(robot, sp.pairs_for(robot, robot.srdf_file), epsilon=0.03, sigma_self=2e-4)
+    rows = sum(len(idx) for _, _, idx in f.exact_rows)
+    assert rows > 0 and f.num_pairs == f.pairs.shape[0] + rows
+    names = set(robot.sphere_link_names[i] for i in f.pairs.flatten().tolist())
+    assert "base_link" not in names                      # every base pair became an exact row
+    from torch_gvimp.factors import sphere_centers_jacobian
+    q = torch.tensor([[0.3, -0.4, 1.2, -1.0, 0.7, 0.2], [2.0, -2.9, 2.6, 0.4, -1.3, 1.0]], dtype=F64)
+    c, jc = sphere_centers_jacobian(robot, q)
+    d, dd = f._distance_jacobian(c, jc)
+    qq = q.clone().requires_grad_(True)
+    dist = f.signed_distance(qq)
+    assert torch.allclose(d, dist.detach(), atol=1e-12)
+    auto = torch.stack([torch.autograd.grad(dist[:, k].sum(), qq, retain_graph=True)[0]
+                        for k in range(dist.shape[1])], 1)
+    assert torch.allclose(dd, auto, atol=1e-10)
+
+
+def test_exact_links_refuse_what_is_not_exact(tmp_path):
+    ur5 = tg.robots.registry.robots_dir() / "ur5"
+    with pytest.raises(ValueError, match="'forearm_link' moves with the planning joints"):
+        tg.URDFRobot(ur5 / "ur5.urdf", spheres=ur5 / "spheres.yaml", exact_links=["forearm_link"])
+    with pytest.raises(ValueError, match="unknown link"):
+        tg.URDFRobot(ur5 / "ur5.urdf", spheres=ur5 / "spheres.yaml", exact_links=["plate"])
+    urdf = tmp_path / "m.urdf"
+    urdf.write_text("""<robot name="m">
+  <link name="base"><collision><geometry><mesh filename="plate.stl"/></geometry></collision></link>
+  <link name="arm"/>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>""")
+    with pytest.raises(ValueError, match="'base' has a mesh collision element"):
+        tg.URDFRobot(urdf, spheres={"base": [[0, 0, 0, 0.1]], "arm": [[0.5, 0, 0, 0.1]]}, exact_links=["base"])
+
+
+def test_ur5_plate_frees_the_tube_the_spheres_blocked():
+    """A UR5 configuration with the upper-arm tube beside the base: the fitted base spheres overlap
+    it on a checked pair, the exact plate (the URDF's cylinder) is clear of it, and so is the factor."""
+    robot = tg.robots.load("ur5")
+    q = torch.tensor([[0.0, 1.81, -2.11, -1.86, -1.44, -0.61]], dtype=F64)
+    names = robot.sphere_link_names
+    c, r = robot.sphere_centers(q)[0], robot.radii
+    checked = [(i, j) for i, j in sp.pairs_for(robot, robot.srdf_file).tolist()
+               if {names[i], names[j]} == {"base_link", "upper_arm_link"}]
+    sphere_gap = min(float((c[i] - c[j]).norm() - r[i] - r[j]) for i, j in checked)
+    tube = sorted({j if names[i] == "base_link" else i for i, j in checked})
+    plate_gap = float((robot.exact_links["base_link"](c[tube]) - r[tube]).min())
+    assert sphere_gap < -0.005 and plate_gap > 0.005, (sphere_gap, plate_gap)
+    f = SelfCollisionFactor(robot, sp.pairs_for(robot, robot.srdf_file), epsilon=0.0, sigma_self=2e-4)
+    assert float(f.clearance(q)[0]) > 0

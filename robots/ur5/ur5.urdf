@@ -12,12 +12,16 @@
   tool0 with x out of the flange (ROS-Industrial).  No gripper.
   Limits: +-2 pi on every joint, +-pi on the elbow (Universal Robots' ROS description).
   Collision/visual: one box, cylinder or capsule (cylinder + end spheres) per link that
-  holds the link's collision mesh in example-robot-data.  Collision spheres for planning: spheres.yaml.
+  holds the link's collision mesh in example-robot-data; the base plate is a cylinder and the box
+  of its cable stub, checked exactly against the other links (tg.robots.load("ur5") passes
+  exact_links=["base_link"]).  Collision spheres for planning: spheres.yaml.
 -->
 <robot name="ur5">
   <link name="base_link">
-    <visual><origin xyz="0.0047 -0.0057 0.009" rpy="-1.852448 1.570783 0.4031"/><geometry><box size="0.0243 0.1473 0.1624"/></geometry></visual>
-    <collision><origin xyz="0.0047 -0.0057 0.009" rpy="-1.852448 1.570783 0.4031"/><geometry><box size="0.0243 0.1473 0.1624"/></geometry></collision>
+    <visual><origin xyz="0 0 0.009" rpy="0 0 0"/><geometry><cylinder radius="0.074" length="0.0243"/></geometry></visual>
+    <visual><origin xyz="0 -0.0882 0.0055" rpy="0 0 0"/><geometry><box size="0.0105 0.0438 0.0173"/></geometry></visual>
+    <collision><origin xyz="0 0 0.009" rpy="0 0 0"/><geometry><cylinder radius="0.074" length="0.0243"/></geometry></collision>
+    <collision><origin xyz="0 -0.0882 0.0055" rpy="0 0 0"/><geometry><box size="0.0105 0.0438 0.0173"/></geometry></collision>
   </link>
   <link name="base"/>
   <joint name="base_link-base_fixed_joint" type="fixed">

@@ -8,6 +8,12 @@ a state factor on q like the obstacle factor (SPEC §1's hinge with the other sp
 the SDF), evaluated by the same quadrature over the Gaussian marginal of q at the same taps, and
 reported under its own cost part ``"self_collision"``.
 
+A link fixed to the base with exact collision primitives (``robot.exact_links``, see
+:class:`~torch_gvimp.robots.URDFRobot`) is measured exactly: each pair (i, j) with sphere i on such
+a link L becomes the row h = max(0, ε_self + r_j − sdf_L(c_j(q))), sdf_L the exact distance to L's
+primitives (:class:`~torch_gvimp.sdf.PrimitiveSDF`), after the checked pairs are chosen. The
+hinges are the P sphere pairs, then these rows grouped by link.
+
 The pair differences c_i − c_j are one matrix product with a constant (S, P) matrix of ±1
 (:attr:`SelfCollisionFactor.difference`), so the whole batch, every tap and every pair is one
 GEMM, with no gather and no Python loop. The norm has a finite gradient where two centres
@@ -74,6 +80,7 @@ class SelfCollisionFactor(SphereHingeFactor):
         sig_t = torch.as_tensor(sigma_self).detach()
         if not torch.isfinite(sig_t).all() or (sig_t <= 0).any():
             raise ValueError(f"sigma_self must be > 0, got {sigma_self!r}: e.g. sigma_self=2e-4")
+        pairs, self.exact_rows = _split_exact(robot, pairs)
         self.robot, self.pairs = robot, pairs
         self.epsilon, self.sigma_self = epsilon, sigma_self
         self.rows = robot.dof
@@ -89,8 +96,8 @@ class SelfCollisionFactor(SphereHingeFactor):
 
     @property
     def num_pairs(self) -> int:
-        """P, the number of sphere pairs checked."""
-        return int(self.pairs.shape[0])
+        """The number of hinges: P sphere pairs plus the sphere–exact-link rows."""
+        return int(self.pairs.shape[0]) + sum(len(idx) for _, _, idx in self.exact_rows)
 
     def _consts(self, like: torch.Tensor):
         key = (like.dtype, like.device)
@@ -98,7 +105,8 @@ class SelfCollisionFactor(SphereHingeFactor):
         if c is None:
             r = self.robot.sphere_radii(like)
             rsum = r[self.pairs[:, 0].to(r.device)] + r[self.pairs[:, 1].to(r.device)]
-            c = self._cache[key] = (self.difference.to(dtype=like.dtype, device=like.device), rsum)
+            exact = [(field, idx.to(r.device), r[idx.to(r.device)]) for _, field, idx in self.exact_rows]
+            c = self._cache[key] = (self.difference.to(dtype=like.dtype, device=like.device), rsum, exact)
         return c
 
     @property
@@ -106,15 +114,22 @@ class SelfCollisionFactor(SphereHingeFactor):
         return self.sigma_self
 
     def signed_distance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
-        """‖c_i − c_j‖ − r_i − r_j of every pair: centers (..., S, d) → (..., P)."""
-        diff, rsum = self._consts(centers)
-        return pair_distance(centers, diff) - rsum
+        """‖c_i − c_j‖ − r_i − r_j of every pair, then sdf_L(c_j) − r_j of every exact-link row:
+        centers (..., S, d) → (..., K), K = :attr:`num_pairs`."""
+        diff, rsum, exact = self._consts(centers)
+        if diff.shape[1]:
+            d = pair_distance(centers, diff) - rsum
+        else:
+            d = centers.new_zeros(centers.shape[:-2] + (0,))
+        if not exact:
+            return d
+        return torch.cat([d] + [field(centers[..., idx, :]) - r for field, idx, r in exact], -1)
 
     def _distance_jacobian(self, centers: torch.Tensor, jac: torch.Tensor):
         """d_p = ‖c_i − c_j‖ − r_i − r_j (M, P) and ∂d_p/∂q = u_pᵀ (∂c_i/∂q − ∂c_j/∂q) (M, P, n),
         u_p = (c_i − c_j) / ‖c_i − c_j‖ (0 where the centres coincide, as the autograd of
         :func:`pair_distance`), from the centres (M, S, d) and ∂c/∂q (M, S, d, n)."""
-        diff_m, rsum = self._consts(centers)
+        diff_m, rsum, exact = self._consts(centers)
         delta = centers.permute(0, 2, 1) @ diff_m                       # (M, d, P) c_i − c_j
         sq = delta.square().sum(1)                                      # (M, P)
         tiny = torch.finfo(sq.dtype).tiny
@@ -122,4 +137,35 @@ class SelfCollisionFactor(SphereHingeFactor):
         u = torch.where(sq > tiny, 1.0 / dist, torch.zeros_like(dist)).unsqueeze(1) * delta   # (M, d, P)
         jdelta = (jac.permute(0, 2, 3, 1) @ diff_m)                     # (M, d, n, P) ∂(c_i − c_j)/∂q
         ddist = (u.unsqueeze(2) * jdelta).sum(1)                        # (M, n, P)
-        return dist - rsum, ddist.mT
+        d, dd = dist - rsum, ddist.mT
+        if not exact:
+            return d, dd
+        ds, dds = [d], [dd]
+        for field, idx, r in exact:
+            value, grad = field.value_and_grad(centers[:, idx, :])      # (M, Q), (M, Q, d)
+            ds.append(value - r)
+            dds.append(torch.einsum("mqd,mqdn->mqn", grad, jac[:, idx]))  # ∇sdfᵀ ∂c_j/∂q
+        return torch.cat(ds, -1), torch.cat(dds, 1)
+
+
+def _split_exact(robot, pairs: torch.Tensor):
+    """(pairs (P', 2) between spheres of non-exact links, [(link, field, sphere indices (Q,))]):
+    every pair with one sphere on an exact link L (``robot.exact_links``) becomes a row of the
+    other sphere against L's field; pairs of two exact links (both fixed to the base) are dropped."""
+    exact = getattr(robot, "exact_links", None) or {}
+    if not exact:
+        return pairs, []
+    names = list(robot.sphere_link_names)
+    keep, rows = [], {}
+    for i, j in pairs.tolist():
+        a, b = names[i] in exact, names[j] in exact
+        if a and b:
+            continue
+        if a or b:
+            link, other = (names[i], j) if a else (names[j], i)
+            rows.setdefault(link, set()).add(other)
+        else:
+            keep.append((i, j))
+    out = torch.tensor(keep, dtype=torch.int64).reshape(-1, 2)
+    groups = [(link, exact[link], torch.tensor(sorted(rows[link]), dtype=torch.int64)) for link in exact if link in rows]
+    return out, groups

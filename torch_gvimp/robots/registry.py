@@ -64,8 +64,9 @@ _REGISTRY: dict[str, tuple[str, Callable[..., Robot]]] = {
     ),
     "ur5": (
         "6-DOF Universal Robots UR5 from its DH parameters, no gripper (tool0 is the flange), "
-        "41 collision spheres; skipped self-collision pairs in robots/ur5/ur5.srdf",
-        _urdf("ur5", "ur5.urdf", srdf="ur5.srdf"),
+        "41 collision spheres, its base plate checked exactly against the other links; skipped "
+        "self-collision pairs in robots/ur5/ur5.srdf",
+        _urdf("ur5", "ur5.urdf", srdf="ur5.srdf", exact_links=("base_link",)),
     ),
 }
 

@@ -82,6 +82,11 @@ class URDFRobot(Robot):
         workspace_dim: 3, or 2 for planar arms (centres projected to the x-y plane: z dropped).
         fit_tolerance: fitting only: surface points may lie this far (m) outside the spheres.
         max_spheres_per_link: fitting only: at most this many spheres per link.
+        exact_links: links fixed to ``base_link`` (on its rigid body) whose URDF collision
+            elements are boxes, cylinders or spheres, to be checked for self-collision by those
+            exact primitives instead of their spheres (:attr:`exact_links`). A thin base plate is
+            what spheres cover worst (the UR5's: 2.4 cm thick, 14.8 cm wide); it never moves, so
+            its exact distance is one evaluation per sphere. Its spheres still meet the scene.
 
     Attributes:
         chain: the pk chain (float64) of the whole tree rooted at ``base_link``, with locked joints
@@ -102,6 +107,10 @@ class URDFRobot(Robot):
         sphere_link_index: (S,) int64 tensor, the index in ``link_names`` of every sphere's link.
         sphere_file: the sphere file given (None for fitted spheres or a dict); the skipped
             self-collision pairs are read from its sibling ``.srdf`` when there is one.
+        exact_links: link -> :class:`~torch_gvimp.sdf.PrimitiveSDF` of its collision elements in
+            the base frame, for the links named by the ``exact_links`` argument (else empty): the
+            self-collision factor measures the other links' spheres against it
+            (:class:`~torch_gvimp.factors.SelfCollisionFactor`).
 
     Joints may be revolute, continuous (limits ``±inf``), prismatic or fixed, and may mimic
     another; floating and planar joints raise a ValueError naming the joint.
@@ -124,6 +133,7 @@ class URDFRobot(Robot):
         fit_tolerance: float = 0.005,
         max_spheres_per_link: int = 12,
         locked_joints: Mapping[str, float] | None = None,
+        exact_links: Sequence[str] = (),
     ):
         if workspace_dim not in (2, 3):
             raise ValueError(f"workspace_dim must be 2 or 3, got {workspace_dim!r}")
@@ -227,6 +237,7 @@ class URDFRobot(Robot):
         self._sphere_fk = _FusedFK(frames, self.sphere_link_names, offsets)
         self._link_fk = _FusedFK(frames, self.link_names, None)
         self.link_body: dict[str, int] = dict(zip(self.link_names, self._link_fk.body_of_target))
+        self.exact_links: dict[str, PrimitiveSDF] = self._exact_link_fields(exact_links)
         if values:
             shown = ", ".join(f"{k}={v:.6g}" for k, v in list(values.items())[:8])
             more = f" and {len(values) - 8} more" if len(values) > 8 else ""
@@ -334,6 +345,48 @@ class URDFRobot(Robot):
     def save_spheres(self, path: str | Path) -> Path:
         """Write this robot's spheres as a YAML sphere file (round-trips exactly)."""
         return sph.save_spheres(path, self.spheres, header=f"collision spheres for {self.urdf_path.name}")
+
+    def _exact_link_fields(self, names) -> dict[str, "PrimitiveSDF"]:
+        """link -> PrimitiveSDF of its collision elements in the base frame (see ``exact_links``)."""
+        from ..sdf.primitives import Box, Cylinder, PrimitiveSDF, Sphere
+
+        names = [names] if isinstance(names, str) else list(names or ())
+        if not names:
+            return {}
+        where = f"exact_links of {self.urdf_path.name}"
+        if self.workspace_dim != 3:
+            raise ValueError(f"{where}: exact links need a 3-D workspace (workspace_dim=3)")
+        unknown = [n for n in names if n not in self.link_names]
+        if unknown:
+            raise ValueError(f"{where}: unknown link(s) {unknown}; the tree's links are {self.link_names}")
+        base = self.link_names[0]
+        T = self.link_transforms(torch.zeros(1, self.dof, dtype=torch.float64), names)[0].numpy()
+        out = {}
+        for k, link in enumerate(dict.fromkeys(names)):
+            if self.link_body[link] != 0:
+                raise ValueError(f"{where}: link '{link}' moves with the planning joints; only links fixed to "
+                                 f"'{base}' can be checked by their exact primitives")
+            prims = []
+            for col in self.urdf.link_map[link].collisions:
+                g = col.geometry
+                if g is None:
+                    continue
+                M = T[names.index(link)] @ (np.eye(4) if col.origin is None else np.asarray(col.origin, dtype=np.float64))
+                pose = dict(position=tuple(M[:3, 3].tolist()), rotation=M[:3, :3].tolist())
+                if g.box is not None:
+                    prims.append(Box(size=tuple(float(v) for v in g.box.size), **pose))
+                elif g.cylinder is not None:
+                    prims.append(Cylinder(radius=float(g.cylinder.radius), length=float(g.cylinder.length), **pose))
+                elif g.sphere is not None:
+                    prims.append(Sphere(radius=float(g.sphere.radius), **pose))
+                else:
+                    raise ValueError(f"{where}: link '{link}' has a mesh collision element; only boxes, cylinders "
+                                     "and spheres are exact: leave the link out of exact_links (its spheres are "
+                                     "used) or describe it by primitives in the URDF")
+            if not prims:
+                raise ValueError(f"{where}: link '{link}' has no collision elements")
+            out[link] = PrimitiveSDF(prims)
+        return out
 
     # ------------------------------------------------------------------ construction helpers
     def _check_model(self, base_link, end_link) -> None:
