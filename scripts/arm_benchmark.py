@@ -14,7 +14,9 @@ identical problems. The seeds used while tuning must never be those of a reporte
 Judge (:mod:`torch_gvimp.judge`, independent of the planner): yourdfpy kinematics, the URDF's
 collision meshes and python-fcl, the SRDF's skipped pairs. A plan succeeds on "env" when every
 judged state is clear of the scene and inside the joint limits, on "env+self" when in addition no
-checked pair of links touches.
+checked pair of links touches. Both also ask that the plan start at the start and end at the goal:
+its first and last states within ``ENDS_TOL`` (0.01 rad, MoveIt's default allowed start
+tolerance of trajectory execution) of them, joint by joint (``end_error``).
 
 Methods:
 
@@ -152,11 +154,28 @@ def judge_states(judge, qs) -> dict:
             "judged_states": v.states}
 
 
-def judge_gp_plan(judge, mean: np.ndarray, dt: float, points: int = 10) -> dict:
-    """Verdict, path length and smoothness of a GP plan, mean (N, 2n)."""
+#: rad: how far a plan's first and last states may be from the problem's start and goal, per joint
+#: (MoveIt's default allowed_start_tolerance for executing a trajectory)
+ENDS_TOL = 0.01
+
+
+def judge_ends(out: dict, path: np.ndarray, start, goal) -> dict:
+    """``out`` with ``end_error`` (the largest |q − start| at the first and |q − goal| at the last
+    of the (T, n) ``path``) and env / env_self false where it exceeds :data:`ENDS_TOL`."""
+    err = max(float(np.abs(path[0] - np.asarray(start)).max()), float(np.abs(path[-1] - np.asarray(goal)).max()))
+    ok = err <= ENDS_TOL
+    out.update(end_error=err, ends_ok=ok, env=bool(out["env"] and ok), env_self=bool(out["env_self"] and ok))
+    return out
+
+
+def judge_gp_plan(judge, mean: np.ndarray, dt: float, points: int = 10, start=None, goal=None) -> dict:
+    """Verdict (with :func:`judge_ends` when start and goal are given), path length and
+    smoothness of a GP plan, mean (N, 2n)."""
     n = mean.shape[1] // 2
     dense = gp_interpolate(mean, dt, points)[:, :n]
     out = judge_states(judge, dense)
+    if start is not None:
+        judge_ends(out, dense, start, goal)
     times = dt * np.arange(len(mean))
     out.update(path_length=path_length(dense), smoothness=hermite_smoothness(mean[:, :n], mean[:, n:], times))
     return out
@@ -236,7 +255,7 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
         own = bool((check.passed if hasattr(check, "passed") else check[2])[0])
     wall = time.perf_counter() - t0
     mean = res.mean[best].detach().to(torch.float64).numpy()
-    out = judge_gp_plan(judge, mean, float(problem.dt))
+    out = judge_gp_plan(judge, mean, float(problem.dt), start=prob["start"], goal=prob["goal"])
     out.update(time_s=wall, scene_s=t_scene, own_check=own, scene_model=model,
                sdf_cells=int(np.prod(sdf.shape)) if model == "grid" else 0, dt=float(problem.dt),
                mean=mean.tolist())
@@ -291,6 +310,7 @@ def run_ompl(judge, prob: dict, timeout: float, step: float, duration: float) ->
     w = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
     dense = linear_interpolate(w, step)
     out.update(judge_states(judge, dense))
+    judge_ends(out, w, prob["start"], prob["goal"])
     t, qk, vk = spline_through_waypoints(w, duration)
     out.update(waypoints=len(w), path_length=path_length(w), smoothness=hermite_smoothness(qk, vk, t),
                path=w.tolist())
@@ -343,9 +363,13 @@ def failure_line(records: list, method: str = "gvi") -> str:
     rs = [r for r in records if r["method"] == method]
     failed = [r["time_s"] for r in rs if not r.get("env_self")]
     wrong = sum(bool(r.get("own_check")) and not r.get("env_self") for r in rs)
+    ends = sum(r.get("ends_ok") is False for r in rs)
+    errs = [r["end_error"] for r in rs if "end_error" in r]
     times = (f"; failure times (s): median {statistics.median(failed):.2f}, max {max(failed):.2f}" if failed else "")
+    drift = (f"; ends off the start or goal by > {ENDS_TOL} rad: {ends} (end error median {statistics.median(errs):.1e}, "
+             f"max {max(errs):.1e} rad)" if errs else "")
     return (f"{method}: {len(rs)} problems, {len(failed)} failed{times}; passed its own check but refused by "
-            f"the mesh judge: {wrong}")
+            f"the mesh judge: {wrong}{drift}")
 
 
 def tables_from(paths, out: Path | None = None, log=print) -> str:

@@ -124,13 +124,23 @@ def dense_states(mean: torch.Tensor, total_time: float, points: int = 10) -> tor
     return torch.cat([z, mean[:, -1:]], 1)
 
 
-def check_plans(robot, boxes, mean: torch.Tensor, total_time: float, *, points: int = 10, limit_tol: float = 1e-3):
+#: rad: how far a plan's first and last configurations may be from the start and the goal, per
+#: joint (MoveIt's default allowed start tolerance for executing a trajectory)
+ENDS_TOL = 0.01
+
+
+def check_plans(robot, boxes, mean: torch.Tensor, total_time: float, *, points: int = 10, limit_tol: float = 1e-3,
+                start=None, goal=None, ends_tol: float | None = ENDS_TOL):
     """Independent verdict on mean trajectories (B, N, D).
 
     Returns a dict of (B,) float64/bool tensors: ``clearance`` (smallest exact sphere clearance
     over the dense states; negative = penetration depth), ``limit_violation`` (largest amount by
-    which a joint leaves its limits, 0 inside), ``collision_free``, ``in_limits`` and ``success``
-    (both)."""
+    which a joint leaves its limits, 0 inside), ``collision_free``, ``in_limits``, with ``start``
+    and ``goal`` (n,) also ``end_error`` (largest |q − start| at the first and |q − goal| at the
+    last support state) and, unless ``ends_tol`` is None, ``ends_ok`` (≤ ``ends_tol``), and
+    ``success`` (all of them). Point robots are judged without ``ends_tol``: their coordinates are
+    map units, not joint angles, and SPEC's boundary factors (k0 = 1e-4) let their ends move a few
+    centimetres; the error is reported."""
     n = robot.dof
     x = dense_states(mean, total_time, points)
     q = x[..., :n]
@@ -142,8 +152,17 @@ def check_plans(robot, boxes, mean: torch.Tensor, total_time: float, *, points: 
     else:
         viol = torch.zeros_like(clear)
     free, inside = clear >= 0, viol <= limit_tol
-    return {"clearance": clear, "limit_violation": viol, "collision_free": free, "in_limits": inside,
-            "success": free & inside}
+    out = {"clearance": clear, "limit_violation": viol, "collision_free": free, "in_limits": inside,
+           "success": free & inside}
+    if start is not None:
+        m = mean.to(torch.float64)
+        a = torch.as_tensor(start, dtype=torch.float64).reshape(-1)[:n]
+        b = torch.as_tensor(goal, dtype=torch.float64).reshape(-1)[:n]
+        err = torch.maximum((m[:, 0, :n] - a).abs().amax(-1), (m[:, -1, :n] - b).abs().amax(-1))
+        out["end_error"] = err
+        if ends_tol is not None:
+            out.update(ends_ok=err <= ends_tol, success=free & inside & (err <= ends_tol))
+    return out
 
 
 def self_judge(robot):
@@ -228,6 +247,8 @@ def summarise(records):
             "plans_median": statistics.median(r["plans"] for r in records) if records else 0,
             "clearance_median": statistics.median(clears) if clears else float("nan"),
             "self_collision_free": sum(r.get("self_clearance", math.inf) >= 0 for r in records),
+            "ends_off": sum(r.get("ends_ok") is False for r in records),
+            "end_error_max": max([r.get("end_error", 0.0) for r in records] or [0.0]),
             "worst_penetration": max([max(0.0, -c) for c in clears] or [0.0])}
 
 
@@ -286,7 +307,8 @@ def run(robot_name="wam", scene_name="wam_desk", problems=100, seed=0, seeds=Non
                 mean, wall, cpu, own, res = run_gvi(problem, k, gen_seed, strategy)
             else:
                 mean, wall, cpu, own, res = run_gpmp2(problem, k, gen_seed, gpmp2)
-            v = check_plans(robot, scene.boxes, mean, problem.total_time, points=check_points, limit_tol=limit_tol)
+            v = check_plans(robot, scene.boxes, mean, problem.total_time, points=check_points, limit_tol=limit_tol,
+                            start=start, goal=goal, ends_tol=None if tgd.robot_kind(robot) == "point" else ENDS_TOL)
             v["self_clearance"] = self_clearance(judge_self, mean, problem.total_time, check_points)
             rec = {"problem": i, "method": m, "seeds": k, "wall_s": wall, "cpu_s": cpu, "own_collision_free": own,
                    "plans": int(res.mean.shape[0]), "iterations": int(res.iterations),
@@ -432,6 +454,8 @@ def main(argv=None) -> dict:
     print(format_table(out["summary"], K))
     print("self-collision free (judged pairs, interior states): "
           + ", ".join(f"{m} {row['self_collision_free']}/{row['problems']}" for m, row in out["summary"].items()))
+    print(f"ends more than {ENDS_TOL} rad off the start or goal (failures; not judged for point robots): "
+          + ", ".join(f"{m} {row['ends_off']} (largest {row['end_error_max']:.1e} rad)" for m, row in out["summary"].items()))
     path = args.json or f"success_rate_{args.robot}_{args.seed}.json"
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(out, fh, indent=1)

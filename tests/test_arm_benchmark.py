@@ -100,6 +100,7 @@ def test_fast_mode_runs_end_to_end(tmp_path):
         assert r["robot"] == "erd_ur5" and r["family"] == "box" and r["time_s"] > 0
         if r.get("env_self"):
             assert r["env"] and r["smoothness"] > 0 and r["path_length"] > 0
+            assert r["ends_ok"] and r["end_error"] <= ab.ENDS_TOL      # it starts at the start, ends at the goal
     # OMPL validates its motions with the judge: a path it hands out passes the judge
     if recs["ompl"]["solved"]:
         assert recs["ompl"]["env_self"], recs["ompl"]
@@ -131,3 +132,21 @@ def test_strategy_overrides_are_parsed_into_strategy_fields():
     assert st.global_seeds is False and st.restarts == 2
     with pytest.raises(SystemExit, match="FIELD=VALUE"):
         ab.parse_strategy(["global_seeds"])
+
+
+def test_a_plan_that_misses_its_ends_fails():
+    """The judge's end check, by hand: a clear path whose last state is 0.02 rad off the goal fails,
+    0.005 rad off passes, and the error is the largest joint's."""
+    import arm_benchmark as ab
+    start, goal = np.zeros(3), np.array([1.0, 0.5, -0.5])
+    path = np.linspace(start, goal, 5)
+    ok = ab.judge_ends({"env": True, "env_self": True}, path, start, goal)
+    assert ok["ends_ok"] and ok["env_self"] and ok["end_error"] == 0.0
+    off = path.copy()
+    off[-1, 1] += 0.02
+    bad = ab.judge_ends({"env": True, "env_self": True}, off, start, goal)
+    assert not bad["ends_ok"] and not bad["env"] and not bad["env_self"] and bad["end_error"] == pytest.approx(0.02)
+    near = path.copy()
+    near[0, 2] -= 0.005
+    assert ab.judge_ends({"env": True, "env_self": False}, near, start, goal) == {
+        "env": True, "env_self": False, "end_error": pytest.approx(0.005), "ends_ok": True}

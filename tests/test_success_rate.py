@@ -140,3 +140,4 @@ def test_tiny_benchmark_run_produces_the_table(sr, tmp_path, capsys):
     assert out["summary"]["gvi-K"]["solved"] == saved["summary"]["gvi-K"]["solved"]
     for r in saved["records"]:
         assert r["success"] == (r["clearance"] >= 0 and r["in_limits"])  # a failure is never a success
+        assert "end_error" in r and "ends_ok" not in r                     # point robots: reported, not judged
