@@ -94,14 +94,14 @@ def test_gpmp2_batched_equals_loop_and_keeps_per_seed_damping():
 
 
 def test_prior_scale_equals_a_softer_prior_in_closed_form():
-    """prior_scale s on a problem with (qc, boundary_cov) is the MAP of the problem with
-    (qc / s, boundary_cov / s): the linear factors' ψ are ½‖·‖² / qc and ½‖·‖² / boundary_cov."""
+    """prior_scale s on a problem with qc is the MAP of the problem with qc / s (the GP prior's ψ
+    is ½‖·‖²_{Q⁻¹} with Q ∝ qc); the start and goal factors keep their weight."""
     s = 0.05
     kw = dict(n_states=10, total_time=2.0, sigma_obs=0.05, epsilon=0.3)
     stiff = tg.Problem(tg.PointRobot(dim=2, radius=0.5), CircleSDF(), [-4, 0.0], [4, 0.0], qc=1.0,
                        boundary_cov=1e-4, **kw)
     soft = tg.Problem(tg.PointRobot(dim=2, radius=0.5), CircleSDF(), [-4, 0.0], [4, 0.0], qc=1.0 / s,
-                      boundary_cov=1e-4 / s, **kw)
+                      boundary_cov=1e-4, **kw)
     init = stiff.straight_line()
     a = tg.GPMP2(iterations=100, tol=1e-14, prior_scale=s).solve(stiff, init_mean=init)
     b = tg.GPMP2(iterations=100, tol=1e-14).solve(soft, init_mean=init)
@@ -120,7 +120,7 @@ def test_gpmp2_defaults_reach_the_problem_file_planner():
     scene = tg.scenes.load("wam_desk")
     a, b = scene.pairs[0]
     setup = problem_file.load(None, {"scene": "wam_desk", "start": list(a), "goal": list(b), "planner.type": "gpmp2"})
-    assert setup.planner.prior_scale == defaults.gpmp2_defaults("wam")["prior_scale"] == 0.002 / 0.8
+    assert setup.planner.prior_scale == defaults.gpmp2_defaults("wam")["prior_scale"] == 0.01 / 0.8
     over = problem_file.load(None, {"scene": "wam_desk", "start": list(a), "goal": list(b), "planner.type": "gpmp2",
                                     "planner.prior_scale": 1.0})
     assert over.planner.prior_scale == 1.0

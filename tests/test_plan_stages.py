@@ -93,8 +93,9 @@ def test_end_tolerance_is_per_sphere_and_fades_out():
     per = torch.zeros(1, 9, 2, dtype=f64)
     ends = {"start": torch.tensor([[0.3, 0.3]], dtype=f64), "goal": torch.tensor([[-0.01, 0.05]], dtype=f64)}
     tau = tgd._tolerance(per, ends, margin=0.005, depth=0.02, fade=0.2)
-    # sphere 0 at s = 0.9 (0.1 from the goal, half the fade): −0.01 − 1e-4 + (0.005 + 0.01 + 1e-4)·0.5
-    assert float(tau[0, 8, 0]) == pytest.approx(-0.01 - 1e-4 + 0.5 * (0.015 + 1e-4))
+    # sphere 0 at s = 0.9 (0.1 from the goal, half the fade; the ramp is quadratic, as an arm
+    # leaves a configuration from rest): −0.01 − 1e-4 + (0.005 + 0.01 + 1e-4)·0.5²
+    assert float(tau[0, 8, 0]) == pytest.approx(-0.01 - 1e-4 + 0.25 * (0.015 + 1e-4))
     assert float(tau[0, 7, 0]) == pytest.approx(0.005)              # s = 0.8: the fade is over
     # sphere 1 is clear at the goal: it keeps the full margin even next to it
     assert torch.equal(tau[0, :, 1], torch.full((9,), 0.005, dtype=f64))

@@ -111,7 +111,8 @@ class Strategy:
             and no contact is tolerated. The default 8 cm covers fitted spheres that overlap where
             the links do not (the WAM's elbow pair by up to 6 cm).
         boundary_fade: the share of the duration over which that tolerance fades out, from the
-            end's own clearance at the end to the full margin.
+            end's own clearance at the end to the full margin, with the square of the time from
+            that end (an arm at rest leaves a configuration that way).
         time_budget: seconds after which no further stage starts and a running one stops at the
             end of its current iteration (each solve gets ``time_limit`` = what is left; 0: no
             budget). The global search gets at most what is left of it.
@@ -192,14 +193,17 @@ class KindDefaults:
 #: (through :func:`layers`) and :func:`plan_with_defaults` all read it.
 KINDS = {
     "arm3d": KindDefaults(
-        problem=dict(n_states=25, total_time=4.0, qc=0.002, sigma_obs=2e-4, epsilon=0.15, interpolation=0,
-                     limit_margin=0.05),
+        # boundary_cov 1e-7: the start and goal factors must hold against the GP prior (its position
+        # precision is 12 / (dt³ qc) ≈ 3e5 here); at SPEC's 1e-4 the plan's ends slid 0.16 rad
+        # (median) off the start and the goal on the arm benchmark (issue 14, session 5)
+        problem=dict(n_states=25, total_time=4.0, qc=0.01, sigma_obs=2e-4, epsilon=0.15, interpolation=0,
+                     limit_margin=0.05, boundary_cov=1e-7),
         planner=dict(temperature=10.0, high_temperature=30.0, low_temp_iterations=10, iterations=14, step_size=0.35,
                      backtracks=10, init_precision=20.0, quadrature="sphere3"),
-        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=20.0), over_scene=True,
+        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0), over_scene=True,
         # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
-        # to 0.002 (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
-        gpmp2=dict(prior_scale=0.002 / 0.8)),
+        # (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
+        gpmp2=dict(prior_scale=0.01 / 0.8)),
     "arm2d": KindDefaults(
         problem=dict(n_states=30, total_time=8.0, qc=1.0, sigma_obs=0.002, epsilon=0.035, interpolation=0,
                      limit_margin=0.05),
@@ -315,7 +319,8 @@ def _tolerance(per: torch.Tensor, ends: dict, margin: float, depth: float, fade:
         ce = ends[name].to(per)[:, None, :]                                               # (B, 1, K)
         tolerated = (ce.amin(-1, keepdim=True) >= -depth)                                 # the end is not too deep
         tight = (ce < margin) & tolerated
-        ramp = (dist / fade).clamp(max=1.0)[None, :, None] if fade > 0 else torch.ones_like(dist)[None, :, None]
+        # from rest an arm leaves a configuration with the square of the time: so does the tolerance
+        ramp = (dist / fade).clamp(max=1.0).square()[None, :, None] if fade > 0 else torch.ones_like(dist)[None, :, None]
         tau_e = ce - 1e-4 + (margin - ce + 1e-4) * ramp
         tau = torch.where(tight, torch.minimum(tau, tau_e), tau)
     return tau
@@ -340,7 +345,8 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     Near a tight end, τ is lowered per sphere (per pair): an end e (start at s = 0, goal at s = 1
     of the duration) whose own distances c_e,j are all ≥ −``boundary_depth`` lowers, for each
     sphere with c_e,j < m, τ_j(s) = min(m, c_e,j − 1e-4 + (m − c_e,j + 1e-4) · min(1, |s − s_e| /
-    ``boundary_fade``)): a plan may leave a goal whose conservative spheres touch the scene (a
+    ``boundary_fade``)²) (squared: the ends are at rest, so a plan leaves them with the square of
+    the time): a plan may leave a goal whose conservative spheres touch the scene (a
     grasp 3–10 mm from an object), as MoveIt lets a plan leave a start in slight contact, but no
     sphere may come nearer than it is at that end, spheres clear at the end must keep the full
     margin, and the tolerance is gone after ``boundary_fade`` of the duration. The same holds for

@@ -30,12 +30,15 @@ __all__ = ["GPMP2", "map_cost"]
 
 
 def map_cost(problem, x: torch.Tensor, prior_scale: float = 1.0) -> dict:
-    """MAP cost parts at trajectories x (B, N, D): prior, collision (and other state-factor
-    names), total = prior_scale · prior + the others. dict of (B,) tensors."""
+    """MAP cost parts at trajectories x (B, N, D): prior (boundaries + GP), collision (and other
+    state-factor names), total = their sum with the GP prior's part weighted by ``prior_scale``.
+    dict of (B,) tensors."""
     out = {"prior": problem.prior_cost(x)}
     for k, v in problem.state_cost(x).items():
         out[k] = out.get(k, 0) + v
-    out["total"] = sum(v * prior_scale if k == "prior" else v for k, v in out.items())
+    out["total"] = sum(out.values())
+    if prior_scale != 1.0:
+        out["total"] = out["total"] + (prior_scale - 1.0) * problem.gp.cost(x)
     return out
 
 
@@ -56,7 +59,7 @@ def _residual_jacobian(factor, z: torch.Tensor):
     return e.detach(), grads.permute(1, 0, 2)
 
 
-def _gauss_newton_terms(problem, f, x, centers=None, scale=1.0):
+def _gauss_newton_terms(problem, f, x, centers=None):
     """(factor, JᵀW e (B, N−1, J, r), JᵀW J (B, N−1, J, r, r)) of a least-squares state factor at
     its taps, ψ = ½ W ‖e‖² (the factor's ``error`` and ``weight``).
 
@@ -78,7 +81,7 @@ def _gauss_newton_terms(problem, f, x, centers=None, scale=1.0):
         e, Jz = _residual_jacobian(f, zf)
     e = e.reshape(*shape, -1) * mask[..., None]
     Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
-    W = torch.as_tensor(f.weight, dtype=x.dtype, device=x.device) * scale
+    W = torch.as_tensor(f.weight, dtype=x.dtype, device=x.device)
     return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
 
 
@@ -96,11 +99,12 @@ class GPMP2:
         progress: show a tqdm bar; callback: called as callback(it, x, costs) after each iteration.
         time_limit: seconds after which a solve stops iterating, at the end of the iteration that
             crossed it (None: no limit).
-        prior_scale: the MAP objective is ``prior_scale`` × the linear factors (GP prior, start
-            and goal) + the state factors; 1 is the problem's own factor graph. GPMP2's balance
-            of smoothness against clearance: a MAP has no entropy term to keep it off the
-            obstacles, so a prior tuned stiff for GVI-MP makes it cut corners;
-            :func:`torch_gvimp.defaults.gpmp2_defaults` gives the per-robot value.
+        prior_scale: the MAP objective weighs the GP prior factor by ``prior_scale`` (the start
+            and goal factors and the state factors by 1): the MAP of the problem at qc /
+            prior_scale; 1 is the problem's own factor graph. GPMP2's balance of smoothness
+            against clearance: a MAP has no entropy term to keep it off the obstacles, so a prior
+            tuned stiff for GVI-MP makes it cut corners; :func:`torch_gvimp.defaults.gpmp2_defaults`
+            gives the per-robot value.
 
     Example:
         >>> import torch, torch_gvimp as tg
@@ -147,11 +151,13 @@ class GPMP2:
         """g (B, N, D) and the Gauss–Newton H (BlockTridiag) of the MAP objective (with
         ``prior_scale``) at trajectories x (B, N, D)."""
         centers: dict = {}                  # sphere centres and ∂c/∂q, once per robot for this x
-        s = float(self.prior_scale)
-        # assembled as (the objective) / s, the prior's own scale, then scaled back
-        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x, centers, 1.0 / s)
+        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x, centers)
                                                for f in problem.state_factors))
-        return (g, BlockTridiag(diag, lower)) if s == 1.0 else (s * g, BlockTridiag(s * diag, s * lower))
+        extra = float(self.prior_scale) - 1.0
+        if extra != 0.0:                    # the GP prior's share, weighted by prior_scale
+            gd, gl = problem.gp.hessian_blocks(x.shape[0], problem.n_states)
+            g, diag, lower = g + extra * problem.gp.gradient(x), diag + extra * gd, lower + extra * gl
+        return g, BlockTridiag(diag, lower)
 
     def solve(self, problem, init_mean: torch.Tensor | None = None, seeds: int = 1, generator=None,
               seed_std: float = 1.0) -> PlanResult:
