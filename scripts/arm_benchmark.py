@@ -79,6 +79,7 @@ import benchmark_scenes as bs  # noqa: E402
 
 from torch_gvimp.judge import (Obstacle, gp_interpolate, hermite_smoothness, linear_interpolate,  # noqa: E402
                                path_length, spline_through_waypoints)
+from success_rate import ENDS_TOL  # noqa: E402  (one end tolerance for both benchmarks)
 
 METHODS = ("gvi", "gpmp2", "ompl")
 
@@ -154,14 +155,10 @@ def judge_states(judge, qs) -> dict:
             "judged_states": v.states}
 
 
-#: rad: how far a plan's first and last states may be from the problem's start and goal, per joint
-#: (MoveIt's default allowed_start_tolerance for executing a trajectory)
-ENDS_TOL = 0.01
-
-
 def judge_ends(out: dict, path: np.ndarray, start, goal) -> dict:
     """``out`` with ``end_error`` (the largest |q − start| at the first and |q − goal| at the last
-    of the (T, n) ``path``) and env / env_self false where it exceeds :data:`ENDS_TOL`."""
+    of the (T, n) ``path``) and env / env_self false where it exceeds ``ENDS_TOL`` (0.01 rad, defined
+    in ``success_rate.py``)."""
     err = max(float(np.abs(path[0] - np.asarray(start)).max()), float(np.abs(path[-1] - np.asarray(goal)).max()))
     ok = err <= ENDS_TOL
     out.update(end_error=err, ends_ok=ok, env=bool(out["env"] and ok), env_self=bool(out["env_self"] and ok))

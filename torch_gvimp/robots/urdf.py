@@ -362,7 +362,7 @@ class URDFRobot(Robot):
         base = self.link_names[0]
         T = self.link_transforms(torch.zeros(1, self.dof, dtype=torch.float64), names)[0].numpy()
         out = {}
-        for k, link in enumerate(dict.fromkeys(names)):
+        for link in dict.fromkeys(names):
             if self.link_body[link] != 0:
                 raise ValueError(f"{where}: link '{link}' moves with the planning joints; only links fixed to "
                                  f"'{base}' can be checked by their exact primitives")
