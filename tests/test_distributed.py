@@ -211,3 +211,24 @@ def test_without_ray_the_same_api_runs_in_process(monkeypatch):
     assert res.backend == "local" and len(res.records) == 4 and not res.errors
     with pytest.raises(ValueError, match="ray is not installed"):
         plan_many(problems(2, broken=None), backend="ray")
+
+
+def test_an_interrupted_run_waits_for_its_cancelled_tasks():
+    """On an outside cluster the tasks still running are cancelled and waited for (a cancellation
+    still on its way would interrupt the next run's task on that worker); a finished one is skipped."""
+    log = []
+
+    class FakeRay:
+        def cancel(self, ref):
+            if ref == "done":
+                raise ValueError("already finished")
+            log.append(("cancel", ref))
+
+        def wait(self, refs, num_returns, timeout):
+            log.append(("wait", tuple(refs), num_returns, timeout))
+            return refs, []
+    distributed._cancel_and_wait(FakeRay(), ["a", "done", "b"])
+    assert log == [("cancel", "a"), ("cancel", "b"), ("wait", ("a", "b"), 2, distributed.CANCEL_WAIT_S)]
+    log.clear()
+    distributed._cancel_and_wait(FakeRay(), ["done"])
+    assert log == []

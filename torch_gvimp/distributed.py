@@ -609,15 +609,33 @@ def _run_ray(todo, shards, problems, planner, num_workers, address, device, gpus
                 finish(s, recs, dev)
     except BaseException:
         if not started:              # an outside cluster: stop our tasks (ray.shutdown below does it otherwise)
-            for ref in pending:
-                try:
-                    ray.cancel(ref)
-                except Exception:    # already finished
-                    pass
+            _cancel_and_wait(ray, list(pending))
         raise
     finally:
         if started:
             ray.shutdown()
+
+
+#: seconds an interrupted run waits for its cancelled tasks to end on an outside cluster
+CANCEL_WAIT_S = 20.0
+
+
+def _cancel_and_wait(ray, refs) -> None:
+    """Cancel our tasks on an outside cluster and wait (at most :data:`CANCEL_WAIT_S`) until they
+    have ended: a cancellation is delivered to the worker asynchronously, and one still on its way
+    when a resumed run's task lands on the same worker interrupts that task instead."""
+    cancelled = []
+    for ref in refs:
+        try:
+            ray.cancel(ref)
+            cancelled.append(ref)
+        except Exception:            # already finished
+            pass
+    if cancelled:
+        try:
+            ray.wait(cancelled, num_returns=len(cancelled), timeout=CANCEL_WAIT_S)
+        except Exception:            # the cluster went away meanwhile: nothing left to wait for
+            pass
 
 
 def _remote_shard(problems, planner, device, threads):
