@@ -175,6 +175,8 @@ BAD = {
     "temperature_not_positive": (["--scene", "narrow_gap", "--temperature", "0"], ["--temperature: must be > 0, got 0", "e.g. temperature: 10"]),
     "too_few_states": (["--scene", "narrow_gap", "--n-states", "2"], ["--n-states: must be an integer >= 3, got 2", "e.g. n_states: 15"]),
     "negative_sigma": (["--scene", "narrow_gap", "--sigma-obs", "-0.01"], ["--sigma-obs: must be > 0, got -0.01", "sigma_obs"]),
+    "fade_out_of_range": (["--scene", "narrow_gap", "--epsilon-fade", "1.5"],
+                          ["--epsilon-fade: must be in [0, 1], got 1.5", "fades in from a tight end", "e.g. epsilon_fade: 0.2"]),
     "negative_time": (["--scene", "narrow_gap", "--total-time", "-2"], ["--total-time: must be > 0, got -2", "duration"]),
     "sdf_with_nan": (["--scene", "nan_sdf.npz", "--robot", "point2d", "--start", "0", "0", "--goal", "1", "1"],
                      ["nan_sdf.npz", "NaN/inf", "Fix"]),
@@ -434,14 +436,16 @@ def test_wam_desk_without_flags_is_what_the_success_rate_benchmark_measures(monk
     assert setup.spec["strategy"] == {k: v for k, v in asdict(tgd.strategy_defaults("wam")).items() if k != "seeds"}
     ref = sr.make_problem(robot, scene, a, b, torch.float64)           # the benchmark's problem
     p = setup.problem
-    for k in ("n_states", "total_time", "qc", "sigma_obs", "epsilon", "boundary_cov", "goal_cov", "interpolation"):
+    for k in ("n_states", "total_time", "qc", "sigma_obs", "epsilon", "boundary_cov", "goal_cov", "interpolation",
+              "epsilon_fade"):
         assert getattr(p, k) == getattr(ref, k), k
+    assert p.epsilon_fade == tgd.problem_defaults("wam")["epsilon_fade"] > 0
     assert p.joint_limit_factor.margin == ref.joint_limit_factor.margin == tgd.problem_defaults("wam")["limit_margin"]
     assert torch.equal(p.start_state, ref.start_state) and torch.equal(p.goal_state, ref.goal_state)
     # a file and a flag still win over the defaults
     over = problem_file.load(None, {"scene": "wam_desk", "start": a.tolist(), "goal": b.tolist(),
-                                    "planner.iterations": 5, "problem.n_states": 12})
-    assert over.planner.iterations == 5 and over.problem.n_states == 12
+                                    "planner.iterations": 5, "problem.n_states": 12, "problem.epsilon_fade": 0.0})
+    assert over.planner.iterations == 5 and over.problem.n_states == 12 and over.problem.epsilon_fade == 0.0
     # the plan: plan_with_defaults(problem, seeds=4, planner, generator, strategy, init_mean = its own seeds)
     seen = {}
 

@@ -145,3 +145,58 @@ def test_the_global_search_tolerates_as_deep_an_end_as_the_strategy():
     found = global_seed_means(p, 2, torch.Generator().manual_seed(0), 1.0, boundary_depth=0.08)
     assert found is not None and found.shape == (2, p.n_states, p.state_dim)
     assert torch.allclose(found[:, -1, :2], p.goal_state[:, :2].expand(2, -1))
+
+
+def test_warm_up_runs_every_stage_and_leaves_the_next_plan_unchanged(monkeypatch):
+    """warm_up solves (plan and polish, the polish at its interpolation), runs the own check, the
+    global search and the MAP solver once each, and a plan after it equals one without it."""
+    p = wall_problem(1.5)
+    st = tgd.strategy_defaults(p.robot)
+    before = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(3), strategy=dict(time_budget=0))
+    import torch_gvimp.seeding as seeding
+    from torch_gvimp.gpmp2 import GPMP2
+    calls = {"solve": [], "global": 0, "map": 0, "check": 0}
+    solve, glob, gn, check = tg.GVIPlanner.solve, seeding.global_seed_means, GPMP2.solve, tgd.own_check
+
+    def count_solve(self, problem, *a, **k):
+        calls["solve"].append(problem.interpolation)
+        return solve(self, problem, *a, **k)
+
+    def count_global(*a, **k):
+        calls["global"] += 1
+        return glob(*a, **k)
+
+    def count_map(self, *a, **k):
+        calls["map"] += 1
+        return gn(self, *a, **k)
+
+    def count_check(*a, **k):
+        calls["check"] += 1
+        return check(*a, **k)
+    monkeypatch.setattr(tg.GVIPlanner, "solve", count_solve)
+    monkeypatch.setattr(seeding, "global_seed_means", count_global)
+    monkeypatch.setattr(GPMP2, "solve", count_map)
+    monkeypatch.setattr(tgd, "own_check", count_check)
+    assert tgd.warm_up(p) > 0
+    assert calls == {"solve": [p.interpolation, max(p.interpolation, st.polish_interpolation)], "global": 1,
+                     "map": 1, "check": 1}
+    monkeypatch.undo()
+    after = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(3), strategy=dict(time_budget=0))
+    assert torch.equal(after.mean, before.mean) and after.report.best_index == before.report.best_index
+
+
+def test_a_faded_epsilon_lets_the_plan_arrive_smoothly_at_a_tight_goal():
+    """A point robot to a goal 5 cm from the wall (ε = 0.7 there): with ε faded in over 0.3 of the
+    duration the plan no longer turns away from the wall before its goal, so its GP prior cost is
+    lower, and it passes the same own check."""
+    p0 = wall_problem(1.05)
+    kw = {k: v for k, v in tgd.problem_defaults(p0.robot).items()}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p1 = tg.Problem(p0.robot, p0.sdf, p0.start_state[0], p0.goal_state[0], epsilon_fade=0.3, **kw)
+    assert float(p0.boundary_clearance()["goal"]) < p0.epsilon
+    plans = [tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=0))
+             for p in (p0, p1)]
+    assert all(r.report.passed for r in plans)
+    prior = [float(p.gp.cost(r.mean[r.report.best_index:r.report.best_index + 1])[0]) for p, r in zip((p0, p1), plans)]
+    assert prior[1] < 0.7 * prior[0]

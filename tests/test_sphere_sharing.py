@@ -79,9 +79,12 @@ def test_shared_centres_equal_separate_evaluations(wam_desk):
     # and the state cost (GPMP2's cost) with shared centres equals ψ(q) factor by factor
     x = _folded_mean(p)
     sc = p.state_cost(x)
+    assert p.epsilon_fade > 0                            # the defaults' ε per tap, near the ends
     for f in p.state_factors:
         z = p.taps.states(x)[..., : f.rows]
-        ref = (f.psi(z) * p.taps.mask.to(F64)).sum((-1, -2))
+        eps = p.tap_epsilon(f, p.taps)
+        ref = (f.psi(z) if eps is None else f.psi(z, epsilon=eps)) * p.taps.mask.to(F64)
+        ref = ref.sum((-1, -2))
         torch.testing.assert_close(sc[f.name], ref, rtol=1e-12, atol=0)
     c = p.clearances(x)
     torch.testing.assert_close(c["obstacle"], p.clearance(x), rtol=0, atol=0)
@@ -101,6 +104,13 @@ def test_centres_computed_once_per_chunk(wam_desk):
                        for f in p.state_factors]
     mu = _folded_mean(p)
     lam = tg.BlockTridiag.identity(1, p.n_states, p.state_dim, scale=50.0, dtype=F64)
+    # the faded ε's end distances: one FK per factor and end, once per problem (then cached)
+    for f in (p.obstacle, sc):
+        p.tap_epsilon(f, p.taps)
+    assert counting.calls == 4
+    p.tap_epsilon(p.obstacle, p.taps)
+    assert counting.calls == 4
+    counting.calls = 0
     evaluate(p, mu, lam, 1.0, default_quadrature(p.dof), chunk_nodes=10 ** 9)
     assert counting.calls == 1
     counting.calls = 0
@@ -142,7 +152,10 @@ def test_analytic_error_jacobians_against_autograd(wam_desk):
         taps = p.taps_of(f)
         mask = taps.mask.to(F64)
         zz = taps.states(x)[..., : f.rows]
-        e, Jz = _residual_jacobian(f, zz.reshape(-1, f.rows))
+        eps = p.tap_epsilon(f, taps)                 # the defaults' ε per tap (None: the factor's own)
+        if eps is not None:
+            eps = eps.expand(*zz.shape[:-1], eps.shape[-1]).reshape(-1, eps.shape[-1])
+        e, Jz = _residual_jacobian(f, zz.reshape(-1, f.rows), eps)
         e = e.reshape(*zz.shape[:-1], -1) * mask[..., None]
         Jz = Jz.reshape(*zz.shape[:-1], -1, f.rows) * mask[..., None, None]
         W = float(f.weight)

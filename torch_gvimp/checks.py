@@ -117,6 +117,14 @@ def unit_step(name: str, value, fix: str = "", example=None):
     return value
 
 
+def unit_interval(name: str, value, fix: str = "", example=None):
+    """A number in [0, 1]."""
+    finite_number(name, value, fix, example)
+    if not 0 <= float(value) <= 1:
+        raise SettingError(name, f"must be in [0, 1], got {_fmt(value)}", fix, example)
+    return value
+
+
 def choice(name: str, value, options, fix: str = ""):
     """One of ``options``."""
     if value not in options:

@@ -49,6 +49,8 @@ SETTING_FLAGS = [
     ("--qc", "problem.qc", "GP prior noise scale (Qc = qc·I)"),
     ("--sigma-obs", "problem.sigma_obs", "obstacle factor variance σ_obs"),
     ("--epsilon", "problem.epsilon", "hinge safety distance ε"),
+    ("--epsilon-fade", "problem.epsilon_fade", "share of the duration over which ε fades in from a tight start or "
+                                               "goal (0: none)"),
     ("--boundary-cov", "problem.boundary_cov", "start/goal covariance scale"),
     ("--interpolation", "problem.interpolation", "GP-interpolated collision states per segment"),
     ("--planner", "planner.type", "gvi (GVI-MP, default) or gpmp2 (MAP baseline)"),

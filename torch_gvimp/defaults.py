@@ -59,7 +59,7 @@ from .seeds import for_strategy
 
 __all__ = ["robot_kind", "KINDS", "layers", "problem_defaults", "planner_defaults", "default_seeds",
            "strategy_defaults", "gpmp2_defaults", "Strategy", "plan_with_defaults", "own_check", "CheckBatch", "dense_states",
-           "with_interpolation"]
+           "with_interpolation", "warm_up"]
 
 
 @dataclass(frozen=True)
@@ -196,8 +196,12 @@ KINDS = {
         # boundary_cov 1e-7: the start and goal factors must hold against the GP prior (its position
         # precision is 12 / (dt³ qc) ≈ 3e5 here); at SPEC's 1e-4 the plan's ends slid 0.16 rad
         # (median) off the start and the goal on the arm benchmark (issue 14, session 5)
+        # epsilon_fade 0.2: ε fades in from a tight end (a grasp 3–10 mm from its object) instead of
+        # pushing the last states 15 cm away from the object the goal comes back to (issue 14, session 6:
+        # tuning seeds 1–3, smoothness ∫‖q̈‖² median 8.9 → 5.2 Panda, 7.2 → 3.9 UR5, success 45 → 48 / 49
+        # Panda, 78 → 77 / 79 UR5)
         problem=dict(n_states=25, total_time=4.0, qc=0.01, sigma_obs=2e-4, epsilon=0.15, interpolation=0,
-                     limit_margin=0.05, boundary_cov=1e-7),
+                     limit_margin=0.05, boundary_cov=1e-7, epsilon_fade=0.2),
         planner=dict(temperature=10.0, high_temperature=30.0, low_temp_iterations=10, iterations=14, step_size=0.35,
                      backtracks=10, init_precision=20.0, quadrature="sphere3"),
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0), over_scene=True,
@@ -553,6 +557,43 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     out.report = PlanReport(best_index=best, passed=passed, checks=tuple(c for r in rounds for c in r[1].rows()),
                             stages=tuple(stages), strategy=asdict(st), boundary_clear=boundary_clear)
     return out
+
+
+def warm_up(problem, strategy: Strategy | dict | None = None, planner: GVIPlanner | None = None) -> float:
+    """Run every stage of :func:`plan_with_defaults` once, briefly, on ``problem`` and discard the
+    results: a GVI solve of two seeds, the own check, a polish step at the polish interpolation,
+    a short RRT-Connect global search and two Levenberg–Marquardt steps of the MAP rescue. A
+    process that plans many problems (a service, a benchmark) calls it once per robot and scene
+    model, so that loading the compiled kernels (numba, TorchScript) and torch's first-call set-up
+    are paid there and not inside the first plan's time budget. Returns the seconds it took.
+
+    Example:
+        >>> import torch_gvimp as tg
+        >>> from torch_gvimp import defaults as tgd
+        >>> p = tg.scenes.load("narrow_gap").make_problem(0, warn_collisions=False)
+        >>> tgd.warm_up(p) > 0
+        True
+    """
+    from .gpmp2 import GPMP2
+    from .seeding import global_seed_means
+    t0 = time.perf_counter()
+    if problem.batch_size != 1:
+        problem = problem.subset(torch.tensor([0]))
+    st = _strategy(problem, strategy)
+    if planner is None:
+        planner = GVIPlanner(**planner_defaults(problem.robot))
+    gen = torch.Generator().manual_seed(0)
+    x0 = for_strategy(problem, 2, gen, st)
+    res = _replace(planner, None, 2).solve(problem, init_mean=x0)
+    own_check(problem, res.mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth, st.boundary_fade,
+              st.check_clearance)
+    polish = with_interpolation(problem, max(problem.interpolation, st.polish_interpolation))
+    _replace(planner, planner.temperature_at(0), 1).solve(polish, init_mean=res.mean, init_precision=res.precision)
+    if st.global_seeds:
+        global_seed_means(problem, 1, gen, 0.05, boundary_depth=st.boundary_depth)
+    if st.map_rescue:
+        GPMP2(iterations=2).solve(problem, init_mean=x0)
+    return time.perf_counter() - t0
 
 
 def _global_round(run, polished, problem, planner, st, K, generator, seconds):

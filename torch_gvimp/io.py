@@ -94,6 +94,8 @@ def describe_problem(problem) -> dict:
     kw = {"n_states": problem.n_states, "total_time": problem.total_time, "qc": problem.qc,
           "sigma_obs": problem.sigma_obs, "epsilon": problem.epsilon, "boundary_cov": problem.boundary_cov,
           "goal_cov": problem.goal_cov, "interpolation": problem.interpolation}
+    if getattr(problem, "epsilon_fade", 0.0):
+        kw["epsilon_fade"] = problem.epsilon_fade
     if getattr(problem, "joint_limit_factor", None) is None and getattr(robot, "joint_limits", None) is not None:
         kw["joint_limits"] = None
     scene = {"stored": True}

@@ -11,14 +11,16 @@ import torch
 
 from . import checks
 from .robots.base import LimitError, clamp_within_limits
-from .factors import (BoundaryFactor, GPPriorFactor, JointLimitFactor, ObstacleFactor, SelfCollisionFactor, StateFactor,
-                      Taps, VelocityLimitFactor)
+from .factors import (BoundaryFactor, GPPriorFactor, JointLimitFactor, ObstacleFactor, SelfCollisionFactor,
+                      SphereHingeFactor, StateFactor, Taps, VelocityLimitFactor)
 
 __all__ = ["Problem", "DEFAULT_EPSILON_SELF"]
 
 #: default ε_self (m) of the self-collision factor (see Problem's docstring)
 DEFAULT_EPSILON_SELF = 0.03
 
+
+_FADE_FIX = "the share of the duration over which ε fades in from a tight end (0: no fade)"
 
 #: most support states a Problem takes (more is not what this planner is meant for)
 MAX_STATES = 10_000
@@ -55,6 +57,11 @@ class Problem:
         qc: GP power-spectral density scale, > 0.
         sigma_obs: obstacle factor variance σ_obs > 0.
         epsilon: hinge safety distance ε ≥ 0.
+        epsilon_fade: share of the duration in [0, 1] over which the sphere hinges' ε (obstacle
+            and self-collision) fades in from a tight start or goal (default 0: ε everywhere, the
+            paper's factor): near an end, a hinge asks only for the distance it has at that end
+            (at least contact), rising with the square of the time to ε (:meth:`tap_epsilon`,
+            :meth:`~torch_gvimp.factors.obstacle.SphereHingeFactor.faded_epsilon`).
         boundary_cov: k0 of K0 = k0·I (start); ``goal_cov`` (default: the same) for the goal.
         interpolation: GP-interpolated collision states per segment (0 = support states only).
         joint_limits: "auto" (default) adds a joint-limit hinge factor when the robot has finite
@@ -90,7 +97,8 @@ class Problem:
                  joint_limits: str | tuple | None = "auto", limit_margin: float = 0.0, limit_sigma: float = 1e-6,
                  velocity_limit: float | list | None = None, velocity_sigma: float = 1e-3, dtype=None, device=None,
                  warn_collisions: bool = True, self_collision: str | bool = "auto", sigma_self: float | None = None,
-                 epsilon_self: float | None = None, srdf: str | None = None, self_pairs=None):
+                 epsilon_self: float | None = None, srdf: str | None = None, self_pairs=None,
+                 epsilon_fade: float = 0.0):
         if dtype is None:
             dtype = start.dtype if _is_tensor_like(start) and start.is_floating_point() else torch.float64
         if device is None:
@@ -100,7 +108,7 @@ class Problem:
                             boundary_cov=boundary_cov, goal_cov=goal_cov, interpolation=interpolation,
                             joint_limits=joint_limits, limit_margin=limit_margin, limit_sigma=limit_sigma,
                             velocity_limit=velocity_limit, velocity_sigma=velocity_sigma, self_collision=self_collision,
-                            sigma_self=sigma_self, epsilon_self=epsilon_self)
+                            sigma_self=sigma_self, epsilon_self=epsilon_self, epsilon_fade=epsilon_fade)
         for attr in ("dof", "workspace_dim", "sphere_centers", "sphere_radii"):
             if not hasattr(robot, attr):
                 raise ValueError(f"robot {robot!r} has no '{attr}': pass a PointRobot, URDFRobot or a Robot subclass")
@@ -119,6 +127,8 @@ class Problem:
         self.boundary_cov = boundary_cov
         self.goal_cov = boundary_cov if goal_cov is None else goal_cov
         self.interpolation = interpolation
+        self.epsilon_fade = float(epsilon_fade)
+        self._end_cache: dict = {}        # see _end_distances; shared by repeat/subset copies, keyed apart
 
         self.start_state = self._state("start", start)
         self.goal_state = self._state("goal", goal)
@@ -183,6 +193,7 @@ class Problem:
                                                         "(None: sigma_obs)", "2.0e-4"),
             "epsilon_self": lambda v: None if v is None else c.nonnegative(
                 "epsilon_self", v, "the self-collision safety distance ε_self (m)", 0.03),
+            "epsilon_fade": lambda v: c.unit_interval("epsilon_fade", v, _FADE_FIX, 0.2),
         }
         for name, value in settings.items():
             if name in rules:
@@ -377,6 +388,29 @@ class Problem:
         own = factor.taps_for(self)
         return self.taps if own is None else own
 
+    def tap_epsilon(self, factor, taps: Taps):
+        """ε of a sphere hinge factor at every tap, faded in from tight ends over
+        ``epsilon_fade`` of the duration: (B', N−1, J, K) (B' = 1 or the problem batch), or None
+        (no fade, or a factor that is not a :class:`~torch_gvimp.factors.obstacle.SphereHingeFactor`:
+        the factor's own ε)."""
+        if self.epsilon_fade <= 0 or not isinstance(factor, SphereHingeFactor):
+            return None
+        return factor.faded_epsilon(self._end_distances(factor), taps.times, self.epsilon_fade)
+
+    def _end_distances(self, factor) -> dict:
+        """{"start": (B', K), "goal": (B', K)} the factor's hinge distances at the start and goal
+        configurations, computed once per (factor, start, goal) and detached (the fade's levels are
+        data, like the goal itself; ε stays differentiable)."""
+        key = (id(factor), id(self.start_state), id(self.goal_state))
+        hit = self._end_cache.get(key)
+        if hit is None:
+            with torch.no_grad():
+                d = {name: factor.signed_distance(st[:, : self.dof])
+                     for name, st in (("start", self.start_state), ("goal", self.goal_state))}
+            # the key's objects are held with the value, so that their ids are not reused meanwhile
+            hit = self._end_cache[key] = (d, factor, self.start_state, self.goal_state)
+        return hit[0]
+
     def state_cost(self, x: torch.Tensor) -> dict:
         """Σ ψ of the state factors at the taps of trajectories x (B, N, D): dict name → (B,).
 
@@ -391,7 +425,8 @@ class Problem:
         for idx in groups.values():
             t, rows = taps[idx[0]], self.state_factors[idx[0]].rows
             z = t.states(x)[..., : rows]                          # (B, N−1, J, rows)
-            for i, v in zip(idx, node_psi([self.state_factors[i] for i in idx], z)):
+            eps = [self.tap_epsilon(self.state_factors[i], t) for i in idx]
+            for i, v in zip(idx, node_psi([self.state_factors[i] for i in idx], z, eps)):
                 psi[i] = (v * t.mask.to(x.dtype)).sum((-1, -2))
         out = {}
         for f, v in zip(self.state_factors, psi):

@@ -127,30 +127,58 @@ class SphereHingeFactor(StateFactor):
         """d(c(q)): (..., n) → (..., K)."""
         return self.signed_distance_from_centers(self.robot.sphere_centers(q))
 
-    def hinge_from_centers(self, centers: torch.Tensor) -> torch.Tensor:
-        """h from sphere centres (..., S, d) → (..., K)."""
-        return torch.relu(self.epsilon - self.signed_distance_from_centers(centers))
+    def hinge_from_centers(self, centers: torch.Tensor, epsilon=None) -> torch.Tensor:
+        """h from sphere centres (..., S, d) → (..., K); ``epsilon`` (broadcasting against (..., K),
+        e.g. :meth:`faded_epsilon` at these taps) replaces the factor's ε."""
+        eps = self.epsilon if epsilon is None else epsilon
+        return torch.relu(eps - self.signed_distance_from_centers(centers))
 
-    def hinge(self, q: torch.Tensor) -> torch.Tensor:
-        """h(q): (..., n) → (..., K)."""
-        return self.hinge_from_centers(self.robot.sphere_centers(q))
+    def faded_epsilon(self, end_distances: dict, times: torch.Tensor, fade: float) -> torch.Tensor:
+        """ε per tap and hinge, (B', T, J, K), faded in from tight ends.
 
-    def error(self, q: torch.Tensor) -> torch.Tensor:
+        end_distances: {"start": (B', K), "goal": (B', K)} the hinges' distances d at the start and
+        goal configurations; times: (T, J) the taps' times as shares of the duration (0: start,
+        1: goal; :attr:`~torch_gvimp.factors.Taps.times`); fade: share of the duration (> 0).
+
+        ε_k(s) = min(ε, min over ends e of l_e,k + (ε − l_e,k) · min(1, |s − s_e| / fade)²) with
+        l_e,k = max(d_e,k, 0): a hinge whose distance at an end is below ε asks, near that end, only
+        for the distance it has there (and at least contact), rising with the square of the time
+        (the ends are at rest) to the full ε after ``fade`` of the duration. A tight goal (a grasp
+        3–10 mm from an object) then does not push the last states away from the object the goal
+        must come back to; hinges clear by ε at both ends keep ε everywhere. (Without the floor at
+        contact, conservative spheres already inside the object at the goal were free to stay that
+        deep along the approach, where the mesh they cover can come nearer: 2 more of 49 Panda
+        tuning problems failed.)"""
+        eps = torch.as_tensor(self.epsilon, dtype=times.dtype, device=times.device)
+        out = None
+        for name, dist in (("start", times), ("goal", 1 - times)):
+            d = end_distances[name].to(times).clamp(min=0)[:, None, None, :]             # (B', 1, 1, K)
+            ramp = (dist / fade).clamp(max=1.0).square()[None, :, :, None]                 # (1, T, J, 1)
+            e = d + (eps - d) * ramp
+            out = e if out is None else torch.minimum(out, e)
+        return torch.minimum(out, eps)
+
+    def hinge(self, q: torch.Tensor, epsilon=None) -> torch.Tensor:
+        """h(q): (..., n) → (..., K) (``epsilon``: see :meth:`hinge_from_centers`)."""
+        return self.hinge_from_centers(self.robot.sphere_centers(q), epsilon)
+
+    def error(self, q: torch.Tensor, epsilon=None) -> torch.Tensor:
         """e(q) = h(q) (unweighted; ψ = ½ W ‖e‖²): (..., n) → (..., K)."""
-        return self.hinge(q)
+        return self.hinge(q, epsilon)
 
-    def psi_from_centers(self, q: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
-        """ψ = ½ Σ h² / σ from the centres (..., S, d) → (...,)."""
-        return 0.5 * self.hinge_from_centers(centers).square().sum(-1) / self.sigma
+    def psi_from_centers(self, q: torch.Tensor, centers: torch.Tensor, epsilon=None) -> torch.Tensor:
+        """ψ = ½ Σ h² / σ from the centres (..., S, d) → (...,) (``epsilon``: see :meth:`hinge_from_centers`)."""
+        return 0.5 * self.hinge_from_centers(centers, epsilon).square().sum(-1) / self.sigma
 
-    def psi(self, q: torch.Tensor) -> torch.Tensor:
-        return self.psi_from_centers(q, self.robot.sphere_centers(q))
+    def psi(self, q: torch.Tensor, epsilon=None) -> torch.Tensor:
+        """ψ(q) (``epsilon``: see :meth:`hinge_from_centers`)."""
+        return self.psi_from_centers(q, self.robot.sphere_centers(q), epsilon)
 
-    def error_jacobian_from_centers(self, q: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor):
+    def error_jacobian_from_centers(self, q: torch.Tensor, centers: torch.Tensor, jac: torch.Tensor, epsilon=None):
         """e = h (M, K) and ∂e/∂q = −[h > 0] ∂d/∂q (M, K, n) from the centres (M, S, d) and
-        ∂c/∂q (M, S, d, n)."""
+        ∂c/∂q (M, S, d, n) (``epsilon``: ε per row, broadcasting against (M, K), or None)."""
         d, dd = self._distance_jacobian(centers, jac)
-        h = torch.relu(self.epsilon - d)
+        h = torch.relu((self.epsilon if epsilon is None else epsilon) - d)
         return h, -dd * (h > 0).to(q.dtype).unsqueeze(-1)
 
     def clearance_from_centers(self, centers: torch.Tensor) -> torch.Tensor:

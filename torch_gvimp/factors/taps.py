@@ -48,6 +48,12 @@ class Taps:
         self.mask = mask
 
     @property
+    def times(self) -> torch.Tensor:
+        """(N−1, J) the taps' times as shares of the duration: (i + τ_j) / (N − 1)."""
+        seg = torch.arange(self.n_states - 1, dtype=self.taus.dtype, device=self.taus.device)
+        return (seg[:, None] + self.taus[None, :]) / (self.n_states - 1)
+
+    @property
     def num_taps(self) -> int:
         return self.maps.shape[0]
 

@@ -42,14 +42,15 @@ def map_cost(problem, x: torch.Tensor, prior_scale: float = 1.0) -> dict:
     return out
 
 
-def _residual_jacobian(factor, z: torch.Tensor):
-    """The unweighted error e(z) (M, r) and J = ∂e/∂z (M, r, rows) for z (M, rows), each row independent.
+def _residual_jacobian(factor, z: torch.Tensor, epsilon=None):
+    """The unweighted error e(z) (M, r) and J = ∂e/∂z (M, r, rows) for z (M, rows), each row independent
+    (``epsilon``: a sphere hinge's ε per row, (M, K), or None).
 
     Uses one reverse pass per residual component, summed over the M independent taps (the
     Jacobian of a sum over independent rows is the stack of row Jacobians)."""
     z = z.detach().requires_grad_(True)
     with torch.enable_grad():
-        e = factor.error(z)                                        # (M, r)
+        e = factor.error(z) if epsilon is None else factor.error(z, epsilon=epsilon)       # (M, r)
         r = e.shape[-1]
         eye = torch.eye(r, dtype=z.dtype, device=z.device)
         grads = torch.autograd.grad(e, z, grad_outputs=eye[:, None, :].expand(r, *e.shape).contiguous(),
@@ -70,15 +71,19 @@ def _gauss_newton_terms(problem, f, x, centers=None):
     z = taps.states(x)[..., : f.rows]                            # (B, N−1, J, rows)
     shape = z.shape[:-1]
     zf = z.reshape(-1, f.rows).detach()
+    eps = problem.tap_epsilon(f, taps)                               # None or (B', N−1, J, K)
+    if eps is not None:
+        eps = eps.expand(*shape, eps.shape[-1]).reshape(-1, eps.shape[-1])
     if f.sphere_robot is not None:
         key = (id(f.sphere_robot), id(taps), f.rows)
         cache = {} if centers is None else centers
         if key not in cache:
             cache[key] = (taps,) + sphere_centers_jacobian(f.sphere_robot, zf)   # taps kept alive with its id
         _, c, jc = cache[key]
-        e, Jz = f.error_jacobian_from_centers(zf, c, jc)
+        e, Jz = (f.error_jacobian_from_centers(zf, c, jc) if eps is None
+                 else f.error_jacobian_from_centers(zf, c, jc, epsilon=eps))
     else:
-        e, Jz = _residual_jacobian(f, zf)
+        e, Jz = _residual_jacobian(f, zf, eps)
     e = e.reshape(*shape, -1) * mask[..., None]
     Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
     W = torch.as_tensor(f.weight, dtype=x.dtype, device=x.device)

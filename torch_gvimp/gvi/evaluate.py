@@ -102,23 +102,26 @@ def share_key(taps, factor, rule):
     return (id(taps), factor.rows, id(factor.quadrature or rule))
 
 
-def node_psi(factors, nodes: torch.Tensor) -> list:
+def node_psi(factors, nodes: torch.Tensor, epsilons=None) -> list:
     """ψ of each factor at the same nodes (..., rows) → list of (...,).
 
     The one per-evaluation cache of sphere centres: c(nodes) is computed once per
     ``sphere_robot`` (keyed on the robot object, for these nodes only) and handed to each
-    factor's ``psi_from_centers``; other factors get ``psi(nodes)``."""
+    factor's ``psi_from_centers``; other factors get ``psi(nodes)``. ``epsilons``: one entry per
+    factor, None or the sphere hinge's ε at these nodes (broadcasting against (..., K), see
+    :meth:`~torch_gvimp.Problem.tap_epsilon`)."""
     centers = {}
     out = []
-    for f in factors:
+    epsilons = [None] * len(factors) if epsilons is None else epsilons
+    for f, eps in zip(factors, epsilons):
         robot = f.sphere_robot
         if robot is None:
-            out.append(f.psi(nodes))
+            out.append(f.psi(nodes) if eps is None else f.psi(nodes, epsilon=eps))
             continue
         c = centers.get(id(robot))
         if c is None:
             c = centers[id(robot)] = robot.sphere_centers(nodes)
-        out.append(f.psi_from_centers(nodes, c))
+        out.append(f.psi_from_centers(nodes, c) if eps is None else f.psi_from_centers(nodes, c, epsilon=eps))
     return out
 
 
@@ -155,10 +158,12 @@ def _group_moments(problem, factors, mean, cov_diag, cov_lower, rule, want_momen
     per_seg = max(B * J * P, 1)
     step = max(1, min(S, chunk_nodes // per_seg))
     es, exis, exixis = ([[] for _ in factors] for _ in range(3))
+    eps = [problem.tap_epsilon(f, taps) for f in factors]                     # None or (B', S, J, K)
     for s0 in range(0, S, step):
         sl = slice(s0, s0 + step)
         nodes = zm[:, sl, :, None, :] + (L[:, sl] @ xiT).mT                            # (B, s, J, P, r)
-        for k, psi in enumerate(node_psi(factors, nodes)):
+        eps_sl = [None if e is None else e[:, sl, :, None, :] for e in eps]
+        for k, psi in enumerate(node_psi(factors, nodes, eps_sl)):
             wpsi = psi * mask[sl, :, None] * w                                           # (B, s, J, P)
             es[k].append(wpsi.sum(-1))
             if want_moments:
