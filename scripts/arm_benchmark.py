@@ -37,8 +37,10 @@ Methods:
   OMPL validated, at most ``--ompl-step`` apart.
 
 Time per problem: what a user waits for on a new scene. GVI-MP/GPMP2: scene → SDF grid
-(:func:`scene_to_planner`), the Problem, planning and the planner's own check (the loading of the
-robot and its spheres is done once per robot and not counted). OMPL: planning and simplification.
+(:func:`scene_to_planner`), the Problem, planning and the planner's own check. Done once per
+robot and not counted: loading the robot and its spheres, and a warm-up that runs every stage
+once on a made-up scene (:meth:`PlannerSide.warm_up`), as a long-running planning process would
+at start-up. OMPL: planning and simplification.
 
 Path length: Σ ‖Δq‖ in joint space over the judged states.
 
@@ -77,7 +79,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))      # this checkout's torch_gvimp, not an installed one
 import benchmark_scenes as bs  # noqa: E402
 
-from torch_gvimp.judge import (Obstacle, gp_interpolate, hermite_smoothness, linear_interpolate,  # noqa: E402
+from torch_gvimp.judge import (Obstacle, box, cylinder, gp_interpolate, hermite_smoothness, linear_interpolate,  # noqa: E402
                                path_length, spline_through_waypoints)
 from success_rate import ENDS_TOL  # noqa: E402  (one end tolerance for both benchmarks)
 
@@ -198,6 +200,21 @@ class PlannerSide:
         except Exception as exc:                       # reported in the table, not hidden
             self.robot, self.error = None, f"{type(exc).__name__}: {exc}"
         self.total_time = tgd.problem_defaults(self.robot if self.robot is not None else "wam")["total_time"]
+
+    def warm_up(self, cell: float, model: str, overrides: dict | None = None) -> float:
+        """Every stage of the library defaults run once (``torch_gvimp.defaults.warm_up``) on a made-up
+        scene, a box and a cylinder 1.5 m from the base, from the ready configuration to a nearby one,
+        so that the first timed problem does not pay the loading of the compiled kernels; not
+        counted, like loading the robot. Returns its seconds (0 on a torch_gvimp without it)."""
+        from torch_gvimp import defaults as tgd
+        if self.robot is None or not hasattr(tgd, "warm_up"):
+            return 0.0
+        obstacles = [box((0.2, 0.2, 0.2), (1.5, 0.0, 0.3)), cylinder(0.1, 0.4, (0.0, 1.5, 0.3))]
+        sdf = scene_to_planner(obstacles, cell=cell, dtype=self.dtype, model=model)
+        ready = torch.as_tensor(self.entry.ready, dtype=torch.float64)
+        lo, hi = (torch.as_tensor(v, dtype=torch.float64) for v in self.robot.joint_limits)
+        goal = torch.minimum(ready + 0.3, hi - 1e-3).maximum(lo + 1e-3)
+        return tgd.warm_up(self.problem(sdf, ready, goal, overrides))
 
     def problem(self, sdf, start, goal, overrides: dict | None = None):
         import torch_gvimp as tg
@@ -435,6 +452,9 @@ def run(args, log=print) -> dict:
             notes[robot] = side.error
             log(f"{robot}: planner robot unavailable ({side.error}); GVI-MP and GPMP2 skipped")
         duration = side.total_time if side is not None else 4.0
+        if side is not None and side.robot is not None:
+            log(f"{robot}: warm-up (every stage once on a made-up scene, not counted) "
+                f"{side.warm_up(args.cell, args.scene_model, parse_strategy(getattr(args, 'problem', None))):.2f} s")
         for prob in [p for p in problems if p["robot"] == robot]:
             judge.set_scene(prob["obstacles"])
             for m in args.methods:
