@@ -139,35 +139,20 @@ def test_quadrature_chunks_see_the_same_epsilon(tight):
 
 
 def test_gauss_newton_terms_with_fade_against_autograd(tight):
-    """GPMP2's analytic sphere Jacobians with the faded ε equal autograd of e = relu(ε(s) − d(q))."""
+    """GPMP2's analytic sphere Jacobians with the faded ε equal autograd of e = relu(ε(s) − d(q)),
+    and that error is the hinge written out."""
+    from test_sphere_sharing import autograd_gauss_newton_terms
+    from torch_gvimp.gpmp2.solver import _residual_jacobian
     p = tight
     x = p.straight_line()
     x[..., 3] = x[..., 3] + 0.8 * torch.sin(torch.linspace(0, 3.14159, p.n_states, dtype=F64))
+    z = p.taps.states(x)[..., : p.dof]
+    eps = p.tap_epsilon(p.obstacle, p.taps)
+    e, _ = _residual_jacobian(p.obstacle, z.reshape(-1, p.dof),
+                              eps.expand(*z.shape[:-1], eps.shape[-1]).reshape(-1, eps.shape[-1]))
+    torch.testing.assert_close(e, torch.relu(eps - p.obstacle.signed_distance(z)).reshape(e.shape), rtol=0, atol=1e-15)
     g, H = tg.GPMP2().gauss_newton(p, x)
-
-    def generic(f):
-        taps = p.taps_of(f)
-        mask = taps.mask.to(F64)
-        zz = taps.states(x)[..., : f.rows]
-        shape = zz.shape[:-1]
-        zf = zz.reshape(-1, f.rows).detach().requires_grad_(True)
-        eps = p.tap_epsilon(f, taps)
-        if eps is None:
-            err = f.error
-        else:
-            eps = eps.expand(*shape, eps.shape[-1]).reshape(-1, eps.shape[-1])
-
-            def err(q):
-                return torch.relu(eps - f.signed_distance(q))
-        jac = torch.autograd.functional.jacobian(lambda q: err(q).sum(0), zf)        # (r, M, rows)
-        e = err(zf).detach()
-        Jz = jac.permute(1, 0, 2)
-        e = e.reshape(*shape, -1) * mask[..., None]
-        Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
-        W = float(f.weight)
-        return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
-
-    g0, d0, l0 = assemble(p, x, (generic(f) for f in p.state_factors))
+    g0, d0, l0 = assemble(p, x, (autograd_gauss_newton_terms(p, x, f) for f in p.state_factors))
     torch.testing.assert_close(g, g0, rtol=1e-9, atol=1e-6)
     torch.testing.assert_close(H.diag, d0, rtol=1e-9, atol=1e-6)
     torch.testing.assert_close(H.lower, l0, rtol=1e-9, atol=1e-6)

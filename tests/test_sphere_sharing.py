@@ -131,6 +131,23 @@ def test_sphere_centre_jacobian_against_autograd(wam_desk):
     torch.testing.assert_close(J, ref, rtol=1e-12, atol=1e-12)
 
 
+def autograd_gauss_newton_terms(p, x, f):
+    """(f, JᵀW e, JᵀW J) of a state factor at its taps from reverse-mode autograd of its error, with
+    the problem's ε per tap (:meth:`~torch_gvimp.Problem.tap_epsilon`) where it has one: the
+    reference for GPMP2's analytic sphere Jacobians."""
+    taps = p.taps_of(f)
+    mask = taps.mask.to(x.dtype)
+    zz = taps.states(x)[..., : f.rows]
+    eps = p.tap_epsilon(f, taps)
+    if eps is not None:
+        eps = eps.expand(*zz.shape[:-1], eps.shape[-1]).reshape(-1, eps.shape[-1])
+    e, Jz = _residual_jacobian(f, zz.reshape(-1, f.rows), eps)
+    e = e.reshape(*zz.shape[:-1], -1) * mask[..., None]
+    Jz = Jz.reshape(*zz.shape[:-1], -1, f.rows) * mask[..., None, None]
+    W = float(f.weight)
+    return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
+
+
 def test_analytic_error_jacobians_against_autograd(wam_desk):
     """e and ∂e/∂q of both sphere factors from ∂c/∂q equal reverse-mode autograd (float64), at
     folded configurations and through the desk, where many hinges are active."""
@@ -148,19 +165,7 @@ def test_analytic_error_jacobians_against_autograd(wam_desk):
     g, H = tg.GPMP2().gauss_newton(p, x)
     from torch_gvimp.factors import assemble
 
-    def generic(f):
-        taps = p.taps_of(f)
-        mask = taps.mask.to(F64)
-        zz = taps.states(x)[..., : f.rows]
-        eps = p.tap_epsilon(f, taps)                 # the defaults' ε per tap (None: the factor's own)
-        if eps is not None:
-            eps = eps.expand(*zz.shape[:-1], eps.shape[-1]).reshape(-1, eps.shape[-1])
-        e, Jz = _residual_jacobian(f, zz.reshape(-1, f.rows), eps)
-        e = e.reshape(*zz.shape[:-1], -1) * mask[..., None]
-        Jz = Jz.reshape(*zz.shape[:-1], -1, f.rows) * mask[..., None, None]
-        W = float(f.weight)
-        return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
-    g0, d0, l0 = assemble(p, x, (generic(f) for f in p.state_factors))
+    g0, d0, l0 = assemble(p, x, (autograd_gauss_newton_terms(p, x, f) for f in p.state_factors))
     torch.testing.assert_close(g, g0, rtol=1e-10, atol=1e-6)
     torch.testing.assert_close(H.diag, d0, rtol=1e-10, atol=1e-6)
     torch.testing.assert_close(H.lower, l0, rtol=1e-10, atol=1e-6)
