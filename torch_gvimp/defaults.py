@@ -390,6 +390,12 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     return CheckBatch(clear, viol, selfc, passed)
 
 
+def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:
+    """:func:`own_check` with the strategy's settings (what every stage of :func:`plan_with_defaults` runs)."""
+    return own_check(problem, mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
+                     st.boundary_fade, st.check_clearance)
+
+
 def with_interpolation(problem, k: int):
     """A shallow copy of ``problem`` whose state factors are evaluated at k GP-interpolated states
     per segment (and the support states)."""
@@ -493,8 +499,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     def run(name, pl, prob, mean, prec=None):
         ts = time.perf_counter()
         r = _limited(pl, time_left()).solve(prob, init_mean=mean, init_precision=prec)
-        check = own_check(prob, r.mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
-                          st.boundary_fade, st.check_clearance)
+        check = _strategy_check(prob, r.mean, st)
         first = sum(len(x[0].mean) for x in rounds)
         stages.append(Stage(name, (first, first + len(r.mean)), r.iterations, time.perf_counter() - ts,
                             int(check.passed.sum())))
@@ -585,8 +590,7 @@ def warm_up(problem, strategy: Strategy | dict | None = None, planner: GVIPlanne
     gen = torch.Generator().manual_seed(0)
     x0 = for_strategy(problem, 2, gen, st)
     res = _replace(planner, None, 2).solve(problem, init_mean=x0)
-    own_check(problem, res.mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth, st.boundary_fade,
-              st.check_clearance)
+    _strategy_check(problem, res.mean, st)
     polish = with_interpolation(problem, max(problem.interpolation, st.polish_interpolation))
     _replace(planner, planner.temperature_at(0), 1).solve(polish, init_mean=res.mean, init_precision=res.precision)
     if st.global_seeds:
