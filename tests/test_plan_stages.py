@@ -84,6 +84,11 @@ def test_strategy_checks_its_new_fields():
         tgd.Strategy(boundary_fade=0.0)
     with pytest.raises(tg.checks.SettingError, match="time_budget"):
         tgd.Strategy(time_budget=-1.0)
+    with pytest.raises(tg.checks.SettingError, match="map_first"):
+        tgd.Strategy(map_first="yes")
+    with pytest.raises(tg.checks.SettingError, match="map_gn_iterations"):
+        tgd.Strategy(map_gn_iterations=0)
+    assert tgd.Strategy(map_gn_iterations=None).map_gn_iterations is None
 
 
 def test_end_tolerance_is_per_sphere_and_fades_out():
@@ -200,3 +205,56 @@ def test_a_faded_epsilon_lets_the_plan_arrive_smoothly_at_a_tight_goal():
     assert all(r.report.passed for r in plans)
     prior = [float(p.gp.cost(r.mean[r.report.best_index:r.report.best_index + 1])[0]) for p, r in zip((p0, p1), plans)]
     assert prior[1] < 0.7 * prior[0]
+
+
+def test_map_first_runs_the_map_stage_right_after_round_0(maze):  # noqa: F811
+    """With ``map_first`` the MAP-initialised stage takes the place of round 0's polish and comes
+    before the global round; it runs once; without it the polish and the global round follow
+    round 0's plan."""
+    r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
+                               strategy=dict(time_budget=0, map_first=True))
+    names = [s.stage for s in r.report.stages]
+    assert names[:2] == ["plan 0", "map rescue"], names
+    assert sum(n.startswith("map") and n != "map path" for n in names) == 1, names
+    if r.report.passed:
+        best = r.mean[r.report.best_index][None]
+        assert float(exact_clearance(tgd.dense_states(maze, best, 10)[..., :2]).min()) >= 0
+    late = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=0))
+    late_names = [s.stage for s in late.report.stages]
+    assert late_names[:2] == ["plan 0", "polish 0"] and late_names[2].startswith("global"), late_names
+
+
+def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gvi_leaves_it(monkeypatch):
+    """The MAP is GPMP2 with the robot kind's defaults (its prior_scale) and at most
+    ``map_gn_iterations`` iterations; when the GVI steps from it fail the own check and the MAP
+    itself passes, the MAP is the stage's candidate."""
+    from dataclasses import replace
+    from torch_gvimp.gpmp2 import GPMP2
+    p = wall_problem(1.5)
+    st = replace(tgd.strategy_defaults(p.robot), map_gn_iterations=3)
+    x0 = p.straight_line()
+    seen = {}
+    solve = GPMP2.solve
+
+    def record(self, *a, **k):
+        seen["prior_scale"], seen["iterations"] = self.prior_scale, self.iterations
+        out = solve(self, *a, **k)
+        seen["map"] = out.mean.clone()
+        return out
+    monkeypatch.setattr(GPMP2, "solve", record)
+    monkeypatch.setattr(tgd, "gpmp2_defaults", lambda robot: {"prior_scale": 0.5})
+    names = []
+
+    def run(name, pl, prob, mean, prec=None):
+        names.append((name, pl.iterations))
+        res = pl.solve(prob, init_mean=mean, init_precision=prec)
+        check = tgd._strategy_check(prob, res.mean, st)
+        if name == "map rescue":                              # the GVI steps "fail"
+            check = check._replace(passed=torch.zeros_like(check.passed))
+        return res, check
+    planner = tg.GVIPlanner(**tgd.planner_defaults(p.robot))
+    res, check = tgd._map_rescue(run, p, planner, st, x0)
+    assert seen["prior_scale"] == 0.5 and seen["iterations"] == 3
+    assert names == [("map rescue", st.map_iterations), ("map path", 0)]
+    assert bool(check.passed.all())
+    torch.testing.assert_close(res.mean, seen["map"])

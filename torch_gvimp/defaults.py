@@ -29,8 +29,11 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    are own-checked as that round's candidates;
    then, while none passes, up to ``restarts`` more rounds of K fresh seeds (steps 1–3);
 5. if still none passes (``map_rescue``): a Laplace-initialised stage: the MAP of the same factor
-   graph by Gauss–Newton/Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2`'s solver) from round
-   0's seeds, then GVI steps from μ = MAP, Λ = its Gauss–Newton Hessian / T;
+   graph by Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2` with the kind's
+   :func:`gpmp2_defaults`) from round 0's seeds, then GVI steps from μ = MAP, Λ = its
+   Gauss–Newton Hessian / T; if those leave the MAP and fail, the MAP means themselves are
+   own-checked as the stage's candidates. With ``map_first`` (the 3-D arms' default) this stage
+   takes the place of round 0's polish (step 3), before the global round;
 6. the plan handed out (``result.report.best_index``, a :class:`~torch_gvimp.result.PlanReport`) is the lowest total objective V among the
    seeds that pass the own check (the paper's risk measure, restricted to plans the planner itself
    finds collision free), else the lowest V of the last stage, reported as failed.
@@ -88,9 +91,16 @@ class Strategy:
         restarts: further rounds of K fresh seeds (each planned, and polished if needed) while no
             seed has passed.
         map_rescue: when every round failed, a last stage started from the MAP (Laplace
-            initialisation): Gauss–Newton (:class:`~torch_gvimp.GPMP2`'s solver, the same factor
-            graph) from round 0's initial means, then ``map_iterations`` GVI steps at
-            ``map_temperature`` from μ = the MAP and Λ = its Gauss–Newton Hessian / T.
+            initialisation): Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2` with the robot
+            kind's :func:`gpmp2_defaults`, the same factor graph with its GP prior weighed by their
+            ``prior_scale``) from round 0's initial means, then ``map_iterations`` GVI steps at
+            ``map_temperature`` from μ = the MAP and Λ = its Gauss–Newton Hessian / T; if none of
+            those passes the own check, the MAP means themselves (with that Λ) are the stage's
+            candidates ("map path").
+        map_first: run that stage in place of round 0's polish, right after round 0's plan and
+            before the global round and the restarts, instead of after them all.
+        map_gn_iterations: most Levenberg–Marquardt iterations of that stage's MAP (None: the
+            GPMP2 defaults').
         map_temperature, map_iterations: of that stage's GVI steps.
         select: "checked" (lowest V among the seeds that pass the own check) or "total" (lowest V
             of all, the plain ``PlanResult.best()``; for the ablation).
@@ -129,6 +139,8 @@ class Strategy:
     polish_interpolation: int = 3
     restarts: int = 3
     map_rescue: bool = True
+    map_first: bool = False
+    map_gn_iterations: int | None = None
     map_temperature: float = 1.0
     map_iterations: int = 10
     select: str = "checked"
@@ -156,6 +168,10 @@ class Strategy:
                   "GP-interpolated collision states per segment while polishing", 3)
         c.integer("restarts", self.restarts, 0, 1000, "further rounds of fresh seeds while none passes (0: none)", 3)
         c.choice("map_rescue", self.map_rescue, (True, False), "true or false")
+        c.choice("map_first", self.map_first, (True, False), "true or false")
+        if self.map_gn_iterations is not None:
+            c.integer("map_gn_iterations", self.map_gn_iterations, 1, c.MAX_ITERATIONS,
+                      "Levenberg–Marquardt iterations of the MAP stage (null: GPMP2's)", 20)
         c.positive("map_temperature", self.map_temperature, "temperature of the MAP-initialised GVI steps", 1.0)
         c.integer("map_iterations", self.map_iterations, 0, c.MAX_ITERATIONS, "GVI steps of the MAP rescue", 10)
         c.choice("select", self.select, ("checked", "total"),
@@ -204,7 +220,13 @@ KINDS = {
                      limit_margin=0.05, boundary_cov=1e-7, epsilon_fade=0.2),
         planner=dict(temperature=10.0, high_temperature=30.0, low_temp_iterations=10, iterations=14, step_size=0.35,
                      backtracks=10, init_precision=20.0, quadrature="sphere3"),
-        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0), over_scene=True,
+        # map_first, map_gn_iterations 20: when round 0's plan fails, the MAP of the same graph
+        # (GPMP2's softer prior, 20 LM iterations) instead of the polish: near a pinned goal the
+        # stiff GVI prior keeps the approach that sweeps the hand through an object (issue 14,
+        # session 7: tuning seed 31337, table families Panda 44 → 50 and 45 → 50 of 50, UR5 42 → 49
+        # of 50, medians 1.2–1.7 s → 0.6 s)
+        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20),
+        over_scene=True,
         # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
         # (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
         gpmp2=dict(prior_scale=0.01 / 0.8)),
@@ -505,11 +527,19 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
                             int(check.passed.sum())))
         return r, check
 
+    def drop_last():
+        """The last stage's candidates were not kept: it produced no rows."""
+        s = stages[-1]
+        stages[-1] = replace(s, rows=(s.rows[0], s.rows[0]))
+    run.drop_last = drop_last
+
     def time_left() -> float:
         return float("inf") if st.time_budget <= 0 else st.time_budget - (time.perf_counter() - t0)
 
     def polished(rnd, res, check):
         if bool(check.passed.any()) or st.polish_iterations == 0 or not ends_ok or time_left() <= 0:
+            return res, check
+        if rnd == 0 and st.map_first and st.map_rescue:       # the MAP stage takes round 0's polish's place
             return res, check
         pol, check = run(f"polish {rnd}", polisher, polish_problem, res.mean, res.precision)
         pol.history = _cat_history(res.history, pol.history)
@@ -523,9 +553,15 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     ends = list(problem.boundary_clearance().values()) + list(problem.boundary_self_clearance().values())
     ends_ok = boundary_clear or (st.boundary_depth > 0 and all(bool((c >= -st.boundary_depth).all()) for c in ends))
     rounds_allowed = st.restarts + 1 if ends_ok else 1
+    map_done = False
     for rnd in range(rounds_allowed):
         if rnd > 0 and time_left() <= 0:
             break
+        if rnd == 1 and st.map_rescue and st.map_first:
+            map_done = True
+            rounds.append(_map_rescue(run, problem, planner, st, round0_init, time_left()))
+            if bool(rounds[-1][1].passed.any()) or time_left() <= 0:
+                break
         if rnd == 1 and st.global_seeds:
             found = _global_round(run, polished, problem, planner, st, K, generator, time_left())
             if found is not None:
@@ -542,7 +578,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         rounds.append((res, check))
         if bool(check.passed.any()):
             break
-    if st.map_rescue and ends_ok and not bool(rounds[-1][1].passed.any()) and time_left() > 0:
+    if st.map_rescue and not map_done and ends_ok and not bool(rounds[-1][1].passed.any()) and time_left() > 0:
         rounds.append(_map_rescue(run, problem, planner, st, round0_init, time_left()))
     last, last_check = rounds[-1]
     ok = last_check.passed
@@ -619,7 +655,7 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
         return res, check
     # GVI-MP left the way the search found: hand out the found path if the own check passes it
     raw, raw_check = run("global path", _replace(planner, planner.temperature_at(0), 0), problem, g)
-    return (raw, raw_check) if bool(raw_check.passed.any()) else (res, check)
+    return _raw_or(run, raw, raw_check, res, check)
 
 
 def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
@@ -629,11 +665,27 @@ def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
     from .gpmp2 import GPMP2
     from .linalg import BlockTridiag
     ts = time.perf_counter()
-    gn = _limited(GPMP2(), seconds).solve(problem, init_mean=x0)
+    kw = gpmp2_defaults(problem.robot)
+    if st.map_gn_iterations is not None:
+        kw["iterations"] = st.map_gn_iterations
+    gn = _limited(GPMP2(**kw), seconds).solve(problem, init_mean=x0)
     T = st.map_temperature
     lap = BlockTridiag(gn.precision.diag / T, gn.precision.lower / T)
     res, check = run("map rescue", _replace(planner, T, st.map_iterations), problem, gn.mean, lap)
     res.settings = dict(res.settings, map_iterations=gn.iterations, map_seconds=time.perf_counter() - ts)
+    if bool(check.passed.any()):
+        return res, check
+    raw, raw_check = run("map path", _replace(planner, T, 0), problem, gn.mean, lap)
+    return _raw_or(run, raw, raw_check, res, check)
+
+
+def _raw_or(run, raw, raw_check, res, check):
+    """A stage's raw candidates (the means it started from, just run) when one passes the own
+    check, else its planned ones (then the raw stage, the last that ran, keeps no rows)."""
+    if bool(raw_check.passed.any()):
+        return raw, raw_check
+    if hasattr(run, "drop_last"):
+        run.drop_last()
     return res, check
 
 

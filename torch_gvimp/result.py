@@ -46,8 +46,9 @@ class OwnCheck:
 @dataclass(frozen=True)
 class Stage:
     """One stage of a multi-stage plan: ``stage`` ("plan 0", "polish 0", "plan 1", …, "map
-    rescue"), the result ``rows`` [first, last) it produced, its ``iterations``, ``seconds`` and
-    how many of its seeds ``passed`` the own check."""
+    rescue"), the result ``rows`` [first, last) it produced (empty when its candidates were
+    dropped for an earlier stage's, as a "global path" or "map path" that fails the own check),
+    its ``iterations``, ``seconds`` and how many of its seeds ``passed`` the own check."""
 
     stage: str
     rows: tuple
@@ -81,8 +82,9 @@ class PlanReport:
         return [getattr(c, name) for c in self.checks]
 
     def stage_of(self, row: int) -> Stage | None:
-        """The stage that produced result row ``row`` (None if none did)."""
-        return next((s for s in self.stages if s.rows[0] <= row < s.rows[1]), None)
+        """The stage that produced result row ``row`` (None if none did): the last one whose rows
+        hold it (a polish replaces its round's plan in the same rows)."""
+        return next((s for s in reversed(self.stages) if s.rows[0] <= row < s.rows[1]), None)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (format :data:`REPORT_FORMAT`): per-row lists under ``own_check``."""
