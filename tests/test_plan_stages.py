@@ -258,3 +258,18 @@ def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gv
     assert names == [("map rescue", st.map_iterations), ("map path", 0)]
     assert bool(check.passed.all())
     torch.testing.assert_close(res.mean, seen["map"])
+
+
+def test_a_row_belongs_to_the_last_stage_that_kept_it_and_the_cli_says_what_was_dropped():
+    """A polish replaces its round's plan in the same rows; a raw-path stage whose candidates were
+    not kept has no rows, and the CLI's summary says so."""
+    from types import SimpleNamespace
+    from torch_gvimp.cli import _stages_text
+    from torch_gvimp.result import PlanReport, Stage
+    stages = (Stage("plan 0", (0, 4), 14, 0.2, 0), Stage("polish 0", (0, 4), 6, 0.3, 1),
+              Stage("map rescue", (4, 8), 10, 0.2, 0), Stage("map path", (4, 4), 0, 0.01, 0))
+    rep = PlanReport(best_index=2, passed=True, checks=(), stages=stages)
+    assert rep.stage_of(2).stage == "polish 0" and rep.stage_of(5).stage == "map rescue"
+    assert rep.stage_of(8) is None
+    text = _stages_text(SimpleNamespace(report=rep))
+    assert "plan 0 (14 it, 0 of 4 passing)" in text and "map path (none passing, not kept)" in text

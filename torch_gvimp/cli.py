@@ -357,7 +357,8 @@ def _stages_text(result):
     stages = result.report.stages if result.report is not None else ()
     if not stages:
         return None
-    items = [f"{s.stage} ({s.iterations} it, {s.passed} of {s.rows[1] - s.rows[0]} passing)" for s in stages]
+    items = [f"{s.stage} ({s.iterations} it, {s.passed} of {s.rows[1] - s.rows[0]} passing)" if s.rows[1] > s.rows[0]
+             else f"{s.stage} (none passing, not kept)" for s in stages]
     return "Stages of torch_gvimp.defaults.plan_with_defaults: " + ", ".join(items) + "."
 
 
