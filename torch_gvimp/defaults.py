@@ -659,9 +659,11 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
 
 
 def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
-    """Laplace-initialised GVI: the MAP of the same factor graph from x0 (Gauss–Newton /
-    Levenberg–Marquardt, GPMP2's solver, for at most ``seconds``), then GVI from μ = MAP,
-    Λ = GN Hessian / T (in what is left of the time budget)."""
+    """Laplace-initialised GVI: the MAP of the same factor graph from x0 (Levenberg–Marquardt,
+    :class:`~torch_gvimp.GPMP2` with the kind's :func:`gpmp2_defaults` and at most
+    ``st.map_gn_iterations``, for at most ``seconds``), then GVI from μ = MAP, Λ = GN Hessian / T
+    (in what is left of the time budget); if none of those passes the own check, the MAP means
+    themselves ("map path") when one of them does. Returns (result, check)."""
     from .gpmp2 import GPMP2
     from .linalg import BlockTridiag
     ts = time.perf_counter()
@@ -684,8 +686,7 @@ def _raw_or(run, raw, raw_check, res, check):
     check, else its planned ones (then the raw stage, the last that ran, keeps no rows)."""
     if bool(raw_check.passed.any()):
         return raw, raw_check
-    if hasattr(run, "drop_last"):
-        run.drop_last()
+    run.drop_last()
     return res, check
 
 
