@@ -125,3 +125,13 @@ def test_gpmp2_defaults_reach_the_problem_file_planner():
                                     "planner.prior_scale": 1.0})
     assert over.planner.prior_scale == 1.0
     assert defaults.gpmp2_defaults("point2d") == {}
+
+
+def test_a_true_callback_stops_the_solve():
+    """GPMP2's callback may end the solve: returning True after iteration 2 leaves 3 iterations."""
+    sdf = tg.SDFGrid.from_boxes([[0.0, 0.0]], [[2.0, 2.0]], origin=(-5, -5), shape=(101, 101), cell_size=0.1)
+    p = tg.Problem(tg.PointRobot(dim=2, radius=0.5), sdf, start=[-4, 0.2], goal=[4, 0.0], sigma_obs=0.01, epsilon=0.3)
+    seen = []
+    r = tg.GPMP2(iterations=20, tol=0.0, callback=lambda it, x, cost: seen.append(it) or it == 2).solve(p)
+    assert r.iterations == 3 and seen == [0, 1, 2]
+    assert tg.GPMP2(iterations=8, tol=0.0, callback=lambda it, x, cost: None).solve(p).iterations == 8

@@ -88,6 +88,8 @@ def test_strategy_checks_its_new_fields():
         tgd.Strategy(map_first="yes")
     with pytest.raises(tg.checks.SettingError, match="map_gn_iterations"):
         tgd.Strategy(map_gn_iterations=0)
+    with pytest.raises(tg.checks.SettingError, match="map_gn_check_every"):
+        tgd.Strategy(map_gn_check_every=-1)
     assert tgd.Strategy(map_gn_iterations=None).map_gn_iterations is None
 
 
@@ -258,6 +260,44 @@ def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gv
     assert names == [("map rescue", st.map_iterations), ("map path", 0)]
     assert bool(check.passed.all())
     torch.testing.assert_close(res.mean, seen["map"])
+
+
+def test_the_map_stops_at_the_first_check_it_passes(monkeypatch):
+    """With ``map_gn_check_every`` = k the MAP means are own-checked after every k-th
+    Levenberg–Marquardt iteration (never after the last, which the stage checks anyway) and the
+    MAP stops at the first that passes; the LM runs on when that check fails."""
+    from dataclasses import replace
+    from torch_gvimp.gpmp2 import GPMP2
+    p = wall_problem(1.5)
+    x0 = p.straight_line()
+    made = []
+    solve = GPMP2.solve
+
+    def record(self, *a, **k):
+        out = solve(self, *a, **k)
+        made.append(out.iterations)
+        return out
+    monkeypatch.setattr(GPMP2, "solve", record)
+    monkeypatch.setattr(tgd, "gpmp2_defaults", lambda robot: {"tol": 0.0})   # no stop on convergence
+    real_check = tgd._strategy_check
+    st = replace(tgd.strategy_defaults(p.robot), map_gn_iterations=7, map_gn_check_every=2)
+
+    def run(name, pl, prob, mean, prec=None):
+        res = pl.solve(prob, init_mean=mean, init_precision=prec)
+        return res, real_check(prob, res.mean, st)
+    planner = tg.GVIPlanner(**tgd.planner_defaults(p.robot))
+    for verdict, iterations, checks in ((True, 2, 1), (False, 7, 3)):
+        calls = []
+
+        def check(prob, mean, s, v=verdict):
+            calls.append(mean.shape)
+            out = real_check(prob, mean, s)
+            return out._replace(passed=torch.full_like(out.passed, v))
+        monkeypatch.setattr(tgd, "_strategy_check", check)
+        made.clear()
+        tgd._map_rescue(run, p, planner, st, x0)
+        assert made == [iterations]
+        assert len(calls) == checks                    # after 2 (and stop), or after 2, 4 and 6
 
 
 def test_a_row_belongs_to_the_last_stage_that_kept_it_and_the_cli_says_what_was_dropped():

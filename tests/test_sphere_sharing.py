@@ -131,6 +131,23 @@ def test_sphere_centre_jacobian_against_autograd(wam_desk):
     torch.testing.assert_close(J, ref, rtol=1e-12, atol=1e-12)
 
 
+def test_sphere_centre_jacobian_through_a_mimic_joint():
+    """The Panda with its finger as a planning coordinate: finger 2 follows finger 1 through the
+    mimic map θ = A [q; 1], a prismatic joint, both under forward-mode AD."""
+    from torch_gvimp.robots.registry import robots_dir
+    from torch_gvimp.robots.urdf import URDFRobot
+    robot = URDFRobot(robots_dir() / "panda" / "panda.urdf", spheres=robots_dir() / "panda" / "spheres.yaml")
+    assert robot.dof == 8 and robot.mimic_joints
+    lo, hi = (t.to(F64) for t in robot.joint_limits)
+    q = lo + (hi - lo) * torch.rand(4, robot.dof, dtype=F64, generator=torch.Generator().manual_seed(5))
+    c, J = sphere_centers_jacobian(robot, q)
+    torch.testing.assert_close(c, robot.sphere_centers(q), rtol=0, atol=1e-15)
+    ref = torch.autograd.functional.jacobian(lambda v: robot.sphere_centers(v), q)
+    ref = torch.stack([ref[m, :, :, m] for m in range(4)])
+    torch.testing.assert_close(J, ref, rtol=1e-12, atol=1e-12)
+    assert float(J[..., -1].abs().max()) > 0.5          # the finger coordinate moves finger spheres
+
+
 def autograd_gauss_newton_terms(p, x, f):
     """(f, JᵀW e, JᵀW J) of a state factor at its taps from reverse-mode autograd of its error, with
     the problem's ε per tap (:meth:`~torch_gvimp.Problem.tap_epsilon`) where it has one: the

@@ -101,6 +101,8 @@ class Strategy:
             before the global round and the restarts, instead of after them all.
         map_gn_iterations: most Levenberg–Marquardt iterations of that stage's MAP (None: the
             GPMP2 defaults').
+        map_gn_check_every: own-check the MAP means after every this many Levenberg–Marquardt
+            iterations and stop the MAP there once one passes (0: run them all).
         map_temperature, map_iterations: of that stage's GVI steps.
         select: "checked" (lowest V among the seeds that pass the own check) or "total" (lowest V
             of all, the plain ``PlanResult.best()``; for the ablation).
@@ -141,6 +143,7 @@ class Strategy:
     map_rescue: bool = True
     map_first: bool = False
     map_gn_iterations: int | None = None
+    map_gn_check_every: int = 0
     map_temperature: float = 1.0
     map_iterations: int = 10
     select: str = "checked"
@@ -172,6 +175,8 @@ class Strategy:
         if self.map_gn_iterations is not None:
             c.integer("map_gn_iterations", self.map_gn_iterations, 1, c.MAX_ITERATIONS,
                       "Levenberg–Marquardt iterations of the MAP stage (null: GPMP2's)", 20)
+        c.integer("map_gn_check_every", self.map_gn_check_every, 0, c.MAX_ITERATIONS,
+                  "Levenberg–Marquardt iterations between own checks of the MAP (0: no early stop)", 10)
         c.positive("map_temperature", self.map_temperature, "temperature of the MAP-initialised GVI steps", 1.0)
         c.integer("map_iterations", self.map_iterations, 0, c.MAX_ITERATIONS, "GVI steps of the MAP rescue", 10)
         c.choice("select", self.select, ("checked", "total"),
@@ -225,7 +230,11 @@ KINDS = {
         # stiff GVI prior keeps the approach that sweeps the hand through an object (issue 14,
         # session 7: tuning seed 31337, table families Panda 44 → 50 and 45 → 50 of 50, UR5 42 → 49
         # of 50, medians 1.2–1.7 s → 0.6 s)
-        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20),
+        # map_gn_check_every 10, map_iterations 6: the MAP stops after 10 iterations when one of its
+        # means already passes, and 6 GVI steps follow (session 8, seed 31337's table families:
+        # Panda 100 / 100 and UR5 99 / 100 as before, Panda medians 0.61 / 0.63 s → 0.44 / 0.45 s)
+        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20,
+                          map_gn_check_every=10, map_iterations=6),
         over_scene=True,
         # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
         # (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
@@ -661,7 +670,8 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
 def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
     """Laplace-initialised GVI: the MAP of the same factor graph from x0 (Levenberg–Marquardt,
     :class:`~torch_gvimp.GPMP2` with the kind's :func:`gpmp2_defaults` and at most
-    ``st.map_gn_iterations``, for at most ``seconds``), then GVI from μ = MAP, Λ = GN Hessian / T
+    ``st.map_gn_iterations``, for at most ``seconds``, stopped early when one of its means passes
+    the own check at a multiple of ``st.map_gn_check_every``), then GVI from μ = MAP, Λ = GN Hessian / T
     (in what is left of the time budget); if none of those passes the own check, the MAP means
     themselves ("map path") when one of them does. Returns (result, check)."""
     from .gpmp2 import GPMP2
@@ -670,6 +680,11 @@ def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
     kw = gpmp2_defaults(problem.robot)
     if st.map_gn_iterations is not None:
         kw["iterations"] = st.map_gn_iterations
+    every = st.map_gn_check_every
+    if every:                              # stop the MAP once one of its means passes the own check
+        last = kw.get("iterations", GPMP2.iterations)
+        kw["callback"] = lambda it, x, cost: ((it + 1) % every == 0 and it + 1 < last
+                                              and bool(_strategy_check(problem, x, st).passed.any()))
     gn = _limited(GPMP2(**kw), seconds).solve(problem, init_mean=x0)
     T = st.map_temperature
     lap = BlockTridiag(gn.precision.diag / T, gn.precision.lower / T)

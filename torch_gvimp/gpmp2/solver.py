@@ -101,7 +101,8 @@ class GPMP2:
         tol: stop an element when its relative cost decrease falls below tol.
         min_damping, max_damping: bounds on λ (an element whose λ exceeds the maximum stops).
         num_threads: torch threads during the solve (None: one thread for small CPU problems).
-        progress: show a tqdm bar; callback: called as callback(it, x, costs) after each iteration.
+        progress: show a tqdm bar; callback: called as callback(it, x, costs) after each iteration;
+            a true return value stops the solve there (e.g. once a plan passes a check).
         time_limit: seconds after which a solve stops iterating, at the end of the iteration that
             crossed it (None: no limit).
         prior_scale: the MAP objective weighs the GP prior factor by ``prior_scale`` (the start
@@ -217,9 +218,8 @@ class GPMP2:
             if bar is not None:
                 bar.set_postfix(total=f"{float(cost['total'].min()):.4g}")
                 bar.update(1)
-            if self.callback is not None:
-                self.callback(it, x, cost)
-            if bool(done.all()) or (self.time_limit is not None and time.perf_counter() - t0 >= self.time_limit):
+            stop = bool(self.callback(it, x, cost)) if self.callback is not None else False
+            if stop or bool(done.all()) or (self.time_limit is not None and time.perf_counter() - t0 >= self.time_limit):
                 break
         if bar is not None:
             bar.close()

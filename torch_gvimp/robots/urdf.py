@@ -806,22 +806,32 @@ class _FusedFK:
                 n = renum[node_of[i]]
                 out[4 * n: 4 * n + 4, j] = E[i] @ np.r_[points[j], 1.0]  # offset in its node's frame
         self.num_nodes, self.num_out, self.is_points = K, n_out, points is not None
-        self._consts_np = dict(W=W, out=out, mult=mult[:, None], offset=offset[:, None])
-        self._cache: dict[tuple[torch.dtype, torch.device], dict[str, torch.Tensor]] = {}
+        # The same maps as matrices, for children of the base and the mimic map: GEMMs keep
+        # constants out of elementwise ops, which leave torch's fast kernels under forward-mode
+        # AD (sphere_centers_jacobian) when one operand is not a dual tensor.
+        root = np.zeros((K, 3, 4, 4))          # (node, row i, column j of [R | t], basis term)
+        root[:, :, :3, 0], root[:, :, :3, 1], root[:, :, :3, 2] = W[:, :, 0:3], W[:, :, 3:6], W[:, :, 6:9]
+        root[:, :, 3, 0], root[:, :, 3, 3] = W[:, :, 9], W[:, :, 10]
+        self._consts_np = dict(W=W, out=out, mult=mult, offset=offset, root=root.reshape(K, 12, 4))
+        self._cache: dict[tuple[torch.dtype, torch.device, int], dict[str, torch.Tensor]] = {}
 
     def _consts(self, like: torch.Tensor) -> dict[str, torch.Tensor]:
-        key = (like.dtype, like.device)
+        """Constants in like's dtype and device, for configurations of like.shape[-1] joints."""
+        n = like.shape[-1]
+        key = (like.dtype, like.device, n)
         c = self._cache.get(key)
         if c is None:
             as_t = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=like.dtype).to(like.device)  # noqa: E731
+            K = self.num_nodes
+            affine = np.zeros((K, n + 1))  # θ = A [q; 1]: mult at the joint's column, offset last
+            affine[np.arange(K), self.q_index], affine[:, n] = self._consts_np["mult"], self._consts_np["offset"]
             c = dict(
-                W=as_t(self._consts_np["W"][..., None]),  # (K, 3, 11, 1): X for a child of the base
                 Wt=as_t(self._consts_np["W"].transpose(0, 2, 1)),  # (K, 11, 3)
                 outT=as_t(self._consts_np["out"].T),  # (outputs, 4(K+1))
                 base=as_t(np.eye(3, 4)[:, :, None]),  # (3, 4, 1)
                 q_index=torch.as_tensor(self.q_index, device=like.device),
-                mult=as_t(self._consts_np["mult"]),  # (K, 1)
-                offset=as_t(self._consts_np["offset"]),  # (K, 1)
+                affine=as_t(affine),  # (K, n+1)
+                root=as_t(self._consts_np["root"]),  # (K, 12, 4): [R | t] = X_k [1; sin; vers; θ]
             )
             self._cache[key] = c
         return c
@@ -835,15 +845,22 @@ class _FusedFK:
         M = q.shape[0]
         blocks = [c["base"].expand(3, 4, M)]
         if self.num_nodes:
-            theta = q.index_select(-1, c["q_index"]).t().contiguous()  # (K, M)
+            ones = q.new_ones(1, M)
             if self.has_mimic:
-                theta = torch.addcmul(c["offset"], c["mult"], theta)
+                theta = torch.matmul(c["affine"], torch.cat([q.t(), ones]))  # (K, M)
+            else:
+                theta = q.index_select(-1, c["q_index"]).t().contiguous()  # (K, M)
             sin, vers = torch.sin(theta), 1.0 - torch.cos(theta)
             Rs, ts = [None], [None]
             for k, p in enumerate(self.parent):
-                X = c["W"][k] if p == 0 else torch.matmul(c["Wt"][k], Rs[p])  # (3, 11, M): R_p W_k
-                R = torch.addcmul(torch.addcmul(X[:, 0:3], sin[k], X[:, 3:6]), vers[k], X[:, 6:9])
-                t = torch.addcmul(X[:, 9], theta[k], X[:, 10])
+                if p == 0:                                   # X constant: one GEMM for [R | t]
+                    basis = torch.cat([ones, sin[k:k + 1], vers[k:k + 1], theta[k:k + 1]])  # (4, M)
+                    Rt = torch.matmul(c["root"][k], basis).reshape(3, 4, M)
+                    R, t = Rt[:, :3], Rt[:, 3]
+                else:
+                    X = torch.matmul(c["Wt"][k], Rs[p])  # (3, 11, M): R_p W_k
+                    R = torch.addcmul(torch.addcmul(X[:, 0:3], sin[k], X[:, 3:6]), vers[k], X[:, 6:9])
+                    t = torch.addcmul(X[:, 9], theta[k], X[:, 10])
                 if p:
                     t = t + ts[p]
                 Rs.append(R)
