@@ -90,7 +90,33 @@ def test_strategy_checks_its_new_fields():
         tgd.Strategy(map_gn_iterations=0)
     with pytest.raises(tg.checks.SettingError, match="map_gn_check_every"):
         tgd.Strategy(map_gn_check_every=-1)
+    with pytest.raises(tg.checks.SettingError, match="map_iterations_passing"):
+        tgd.Strategy(map_iterations_passing=-1)
+    with pytest.raises(tg.checks.SettingError, match="check_self_clearance"):
+        tgd.Strategy(check_self_clearance=-0.001)
     assert tgd.Strategy(map_gn_iterations=None).map_gn_iterations is None
+
+
+def test_the_own_check_asks_its_self_clearance_of_every_sphere_pair():
+    """A WAM path far from any obstacle whose closest checked sphere pair is 3.03 cm apart
+    passes with a self-clearance of 3.0 cm and fails with 3.1 cm; the strategy's field reaches
+    the check every stage runs."""
+    from dataclasses import replace
+    from test_limits import far_sdf3
+    f64 = torch.float64
+    wam = tg.robots.load("wam")
+    goal = torch.tensor([0.3, 0.6, 0.2, 1.6, 0.1, 0.2, 0.0], dtype=f64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = tg.Problem(wam, far_sdf3(), torch.zeros(7, dtype=f64), goal, **tgd.problem_defaults(wam))
+    m = p.straight_line()
+    base = tgd.own_check(p, m)
+    assert float(base.self_clearance[0]) == pytest.approx(0.0303, abs=1e-4) and bool(base.passed[0])
+    assert bool(tgd.own_check(p, m, self_clearance=0.030).passed[0])
+    assert not bool(tgd.own_check(p, m, self_clearance=0.031).passed[0])
+    st = replace(tgd.strategy_defaults(wam), check_self_clearance=0.031, boundary_depth=0.0)   # no end tolerance
+    assert not bool(tgd._strategy_check(p, m, st).passed[0])
+    assert bool(tgd._strategy_check(p, m, replace(st, check_self_clearance=0.0)).passed[0])
 
 
 def test_end_tolerance_is_per_sphere_and_fades_out():
@@ -265,7 +291,8 @@ def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gv
 def test_the_map_stops_at_the_first_check_it_passes(monkeypatch):
     """With ``map_gn_check_every`` = k the MAP means are own-checked after every k-th
     Levenberg–Marquardt iteration (never after the last, which the stage checks anyway) and the
-    MAP stops at the first that passes; the LM runs on when that check fails."""
+    MAP stops at the first that passes, followed by ``map_iterations_passing`` GVI steps; the LM
+    runs on when that check fails, followed by ``map_iterations``."""
     from dataclasses import replace
     from torch_gvimp.gpmp2 import GPMP2
     p = wall_problem(1.5)
@@ -280,13 +307,16 @@ def test_the_map_stops_at_the_first_check_it_passes(monkeypatch):
     monkeypatch.setattr(GPMP2, "solve", record)
     monkeypatch.setattr(tgd, "gpmp2_defaults", lambda robot: {"tol": 0.0})   # no stop on convergence
     real_check = tgd._strategy_check
-    st = replace(tgd.strategy_defaults(p.robot), map_gn_iterations=7, map_gn_check_every=2)
+    st = replace(tgd.strategy_defaults(p.robot), map_gn_iterations=7, map_gn_check_every=2, map_iterations=5,
+                 map_iterations_passing=3)
+    steps = {}
 
     def run(name, pl, prob, mean, prec=None):
+        steps[name] = pl.iterations
         res = pl.solve(prob, init_mean=mean, init_precision=prec)
         return res, real_check(prob, res.mean, st)
     planner = tg.GVIPlanner(**tgd.planner_defaults(p.robot))
-    for verdict, iterations, checks in ((True, 2, 1), (False, 7, 3)):
+    for verdict, iterations, checks, gvi_steps in ((True, 2, 1, 3), (False, 7, 3, 5)):
         calls = []
 
         def check(prob, mean, s, v=verdict):
@@ -298,6 +328,7 @@ def test_the_map_stops_at_the_first_check_it_passes(monkeypatch):
         tgd._map_rescue(run, p, planner, st, x0)
         assert made == [iterations]
         assert len(calls) == checks                    # after 2 (and stop), or after 2, 4 and 6
+        assert steps["map rescue"] == gvi_steps        # fewer GVI steps when the MAP passed
 
 
 def test_a_row_belongs_to_the_last_stage_that_kept_it_and_the_cli_says_what_was_dropped():

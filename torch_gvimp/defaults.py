@@ -84,6 +84,8 @@ class Strategy:
             meshes may reach outside its spheres (the shipped Panda and UR5 spheres cover their
             meshes within 5 mm on the hand and 1 cm elsewhere), so that a plan the own check passes
             is clear on the meshes too.
+        check_self_clearance: clearance (metres) the own check asks between the robot's checked
+            sphere pairs (the same coverage tolerance, for self-collision).
         limit_tol: joint-limit violation (rad) the own check tolerates.
         polish_iterations: steps of the polish (0: no polish), run on a round's K seeds when none
             of them passes the own check.
@@ -104,6 +106,9 @@ class Strategy:
         map_gn_check_every: own-check the MAP means after every this many Levenberg–Marquardt
             iterations and stop the MAP there once one passes (0: run them all).
         map_temperature, map_iterations: of that stage's GVI steps.
+        map_iterations_passing: the GVI steps instead when the MAP stopped early because one of
+            its means passed the own check (then the MAP itself is the stage's fallback; None:
+            ``map_iterations``).
         select: "checked" (lowest V among the seeds that pass the own check) or "total" (lowest V
             of all, the plain ``PlanResult.best()``; for the ablation).
         keep_inside_limits: pull every initial seed inside the joint limits
@@ -136,6 +141,7 @@ class Strategy:
     check_points: int = 10
     check_margin: float = 0.25
     check_clearance: float = 0.0
+    check_self_clearance: float = 0.0
     limit_tol: float = 1e-3
     polish_iterations: int = 6
     polish_interpolation: int = 3
@@ -146,6 +152,7 @@ class Strategy:
     map_gn_check_every: int = 0
     map_temperature: float = 1.0
     map_iterations: int = 10
+    map_iterations_passing: int | None = None
     select: str = "checked"
     keep_inside_limits: bool = True
     global_seeds: bool = True
@@ -165,6 +172,8 @@ class Strategy:
         c.nonnegative("check_margin", self.check_margin, "clearance the own check asks for, in SDF cells", 0.25)
         c.nonnegative("check_clearance", self.check_clearance, "clearance (m) the own check asks on top of check_margin",
                       0.005)
+        c.nonnegative("check_self_clearance", self.check_self_clearance,
+                      "clearance (m) the own check asks between the robot's checked sphere pairs", 0.002)
         c.nonnegative("limit_tol", self.limit_tol, "joint-limit violation (rad) the own check tolerates", 0.001)
         c.integer("polish_iterations", self.polish_iterations, 0, c.MAX_ITERATIONS, "steps of the polish (0: none)", 6)
         c.integer("polish_interpolation", self.polish_interpolation, 0, 1000,
@@ -179,6 +188,9 @@ class Strategy:
                   "Levenberg–Marquardt iterations between own checks of the MAP (0: no early stop)", 10)
         c.positive("map_temperature", self.map_temperature, "temperature of the MAP-initialised GVI steps", 1.0)
         c.integer("map_iterations", self.map_iterations, 0, c.MAX_ITERATIONS, "GVI steps of the MAP rescue", 10)
+        if self.map_iterations_passing is not None:
+            c.integer("map_iterations_passing", self.map_iterations_passing, 0, c.MAX_ITERATIONS,
+                      "GVI steps of the MAP rescue after a MAP mean passed the own check (null: map_iterations)", 6)
         c.choice("select", self.select, ("checked", "total"),
                  "checked (lowest V among plans passing the own check) or total (lowest V)")
         c.choice("keep_inside_limits", self.keep_inside_limits, (True, False), "true or false")
@@ -230,11 +242,12 @@ KINDS = {
         # stiff GVI prior keeps the approach that sweeps the hand through an object (issue 14,
         # session 7: tuning seed 31337, table families Panda 44 → 50 and 45 → 50 of 50, UR5 42 → 49
         # of 50, medians 1.2–1.7 s → 0.6 s)
-        # map_gn_check_every 10, map_iterations 6: the MAP stops after 10 iterations when one of its
-        # means already passes, and 6 GVI steps follow (session 8, seed 31337's table families:
-        # Panda 100 / 100 and UR5 99 / 100 as before, Panda medians 0.61 / 0.63 s → 0.44 / 0.45 s)
+        # map_gn_check_every 10, map_iterations_passing 6: the MAP stops after 10 iterations when one
+        # of its means already passes, and 6 GVI steps follow it then (10 otherwise: the erd UR5's
+        # MAP often fails and needs them) (session 8, seed 31337's table families: Panda 100 / 100
+        # and UR5 99 / 100 as before, Panda medians 0.61 / 0.63 s → about 0.45 s)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20,
-                          map_gn_check_every=10, map_iterations=6),
+                          map_gn_check_every=10, map_iterations_passing=6),
         over_scene=True,
         # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
         # (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
@@ -363,7 +376,7 @@ def _tolerance(per: torch.Tensor, ends: dict, margin: float, depth: float, fade:
 
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
               margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2,
-              clearance: float = 0.0) -> CheckBatch:
+              clearance: float = 0.0, self_clearance: float = 0.0) -> CheckBatch:
     """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid or
     exact primitives, the robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
@@ -371,7 +384,8 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     passes when every sphere j at every such time t clears the scene by τ_j(t) (below), no joint
     leaves its limits by more than ``limit_tol`` and, when the problem has a
     ``self_collision_factor``, every checked sphere pair p keeps ‖c_i − c_j‖ − r_i − r_j ≥ τ_p(t)
-    (margin 0). The reported ``clearance`` and ``self_clearance`` are the smallest over all of them.
+    (margin ``self_clearance``, metres). The reported ``clearance`` and ``self_clearance`` are the
+    smallest over all of them.
 
     The margin m = ``clearance`` (metres: the sphere model's coverage tolerance, so that a plan
     clear on the spheres is clear on the meshes they fit) + ``margin_cells`` × the grid's cell
@@ -412,7 +426,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
             pair = self_factor.signed_distance_from_centers(centers)          # (B, M, P)
             if pair.shape[-1]:
                 tau_p = _tolerance(pair, {k: self_factor.signed_distance_from_centers(c) for k, c in ends_c.items()},
-                                   0.0, boundary_depth, boundary_fade)
+                                   self_clearance, boundary_depth, boundary_fade)
                 ok = ok & (pair >= tau_p).flatten(1).all(-1)
                 selfc = pair.flatten(1).amin(-1)
             else:
@@ -424,7 +438,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
 def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:
     """:func:`own_check` with the strategy's settings (what every stage of :func:`plan_with_defaults` runs)."""
     return own_check(problem, mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
-                     st.boundary_fade, st.check_clearance)
+                     st.boundary_fade, st.check_clearance, st.check_self_clearance)
 
 
 def with_interpolation(problem, k: int):
@@ -680,15 +694,25 @@ def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
     kw = gpmp2_defaults(problem.robot)
     if st.map_gn_iterations is not None:
         kw["iterations"] = st.map_gn_iterations
-    every = st.map_gn_check_every
+    every, map_passed = st.map_gn_check_every, []
     if every:                              # stop the MAP once one of its means passes the own check
         last = kw.get("iterations", GPMP2.iterations)
-        kw["callback"] = lambda it, x, cost: ((it + 1) % every == 0 and it + 1 < last
-                                              and bool(_strategy_check(problem, x, st).passed.any()))
+
+        def stop(it, x, cost):
+            if (it + 1) % every or it + 1 >= last:
+                return False
+            if bool(_strategy_check(problem, x, st).passed.any()):
+                map_passed.append(it + 1)
+                return True
+            return False
+        kw["callback"] = stop
     gn = _limited(GPMP2(**kw), seconds).solve(problem, init_mean=x0)
     T = st.map_temperature
     lap = BlockTridiag(gn.precision.diag / T, gn.precision.lower / T)
-    res, check = run("map rescue", _replace(planner, T, st.map_iterations), problem, gn.mean, lap)
+    steps = st.map_iterations
+    if map_passed and st.map_iterations_passing is not None:     # the MAP itself is the fallback
+        steps = st.map_iterations_passing
+    res, check = run("map rescue", _replace(planner, T, steps), problem, gn.mean, lap)
     res.settings = dict(res.settings, map_iterations=gn.iterations, map_seconds=time.perf_counter() - ts)
     if bool(check.passed.any()):
         return res, check
