@@ -25,6 +25,18 @@ def wall_problem(goal_x: float):
                           torch.tensor([goal_x, 0.0], dtype=torch.float64), **tgd.problem_defaults(robot))
 
 
+def wam_far_from_everything(goal):
+    """The WAM (self-collision on, its kind's defaults, float64) from q = 0 to ``goal`` in a scene
+    whose obstacles are 100 m away: only its own sphere pairs can fail the own check."""
+    from test_limits import far_sdf3
+    f64 = torch.float64
+    wam = tg.robots.load("wam")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return tg.Problem(wam, far_sdf3(), torch.zeros(7, dtype=f64), torch.tensor(goal, dtype=f64),
+                          **tgd.problem_defaults(wam))
+
+
 def straight_x(p, xs):
     """A mean (1, N, 4) along y = 0 through the x positions xs (N,), zero velocities."""
     q = torch.stack([xs, torch.zeros_like(xs)], -1)
@@ -102,13 +114,8 @@ def test_the_own_check_asks_its_self_clearance_of_every_sphere_pair():
     passes with a self-clearance of 3.0 cm and fails with 3.1 cm; the strategy's field reaches
     the check every stage runs."""
     from dataclasses import replace
-    from test_limits import far_sdf3
-    f64 = torch.float64
-    wam = tg.robots.load("wam")
-    goal = torch.tensor([0.3, 0.6, 0.2, 1.6, 0.1, 0.2, 0.0], dtype=f64)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        p = tg.Problem(wam, far_sdf3(), torch.zeros(7, dtype=f64), goal, **tgd.problem_defaults(wam))
+    p = wam_far_from_everything([0.3, 0.6, 0.2, 1.6, 0.1, 0.2, 0.0])
+    wam = p.robot
     m = p.straight_line()
     base = tgd.own_check(p, m)
     assert float(base.self_clearance[0]) == pytest.approx(0.0303, abs=1e-4) and bool(base.passed[0])
@@ -142,13 +149,7 @@ def test_a_goal_in_self_contact_is_left_when_tolerated():
     """The WAM goal below has two of its spheres 5 cm into each other (its 16-sphere elbow), far
     from any obstacle: tolerated (boundary_depth 8 cm) the plan leaves it and passes; with 2 cm the
     own check refuses every plan (the goal's own pair fails)."""
-    from test_limits import far_sdf3
-    f64 = torch.float64
-    wam = tg.robots.load("wam")
-    goal = torch.tensor([1.0, 0.5, 0.5, 3.0, 0.5, 0.0, 0.5], dtype=f64)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        p = tg.Problem(wam, far_sdf3(), torch.zeros(7, dtype=f64), goal, **tgd.problem_defaults(wam))
+    p = wam_far_from_everything([1.0, 0.5, 0.5, 3.0, 0.5, 0.0, 0.5])
     assert -0.08 < float(p.boundary_self_clearance()["goal"]) < -0.02
     ok = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=0))
     assert ok.report.passed
