@@ -232,3 +232,52 @@ def test_an_interrupted_run_waits_for_its_cancelled_tasks():
     log.clear()
     distributed._cancel_and_wait(FakeRay(), ["done"])
     assert log == []
+
+
+class FlakyRay:
+    """A stand-in for the ray module whose tasks finish at once; a task raises while its shard
+    still has failures left in ``fail``."""
+
+    def __init__(self, fail):
+        self.fail, self.submitted = dict(fail), []
+
+    def submit(self, s):
+        self.submitted.append(s)
+        ref = (s, len(self.submitted))
+        if self.fail.get(s, 0) > 0:
+            self.fail[s] -= 1
+            ref = ref + ("crash",)
+        return ref
+
+    def wait(self, refs, num_returns, timeout):
+        return refs[:num_returns], refs[num_returns:]
+
+    def get(self, ref):
+        if ref[-1] == "crash":
+            raise RuntimeError(f"TaskCancelledError: task of shard {ref[0]} was cancelled\ndetails")
+        return [{"error": "", "shard_was": ref[0]}], "cpu"
+
+
+def test_a_task_that_fails_itself_is_submitted_again_then_recorded():
+    fake, done = FlakyRay({1: 1, 2: 5}), {}
+    distributed._schedule(fake, fake.submit, [0, 1, 2], 2, {}, lambda s, recs, dev: done.update({s: (recs, dev)}),
+                          lambda s, msg: [{"error": distributed.WORKER_FAILED + msg}])
+    # shard 1 crashed once and its second task's records are kept; shard 2 crashed on every
+    # attempt and records the first line of the error, after SHARD_ATTEMPTS tasks
+    assert done[0] == ([{"error": "", "shard_was": 0}], "cpu") and done[1] == ([{"error": "", "shard_was": 1}], "cpu")
+    assert done[2] == ([{"error": "worker failed: RuntimeError: TaskCancelledError: task of shard 2 was cancelled"}], "?")
+    assert sorted(fake.submitted) == [0, 1, 1] + [2] * distributed.SHARD_ATTEMPTS
+
+
+def test_a_shard_whose_worker_failed_is_computed_again_on_resume(tmp_path):
+    out = tmp_path / "run"
+    probs = problems(4, broken=None)
+    first = plan_many(probs, backend="local", shard_size=2, out=out)
+    path = str(out / "shard-00001.npz")
+    meta, recs = distributed._read_shard(path)
+    crashed = [{"error": distributed.WORKER_FAILED + "RuntimeError: lost", "id": r["id"]} for r in recs]
+    distributed._atomic_save_npz(path, distributed._shard_arrays(1, [2, 3], crashed, meta["fingerprint"], {}))
+    assert set(load_results(out, strict=False)[i]["error"] != "" for i in (2, 3)) == {True}
+    res = plan_many(probs, backend="local", out=out)
+    assert res.computed == [1] and res.skipped == [0] and not res.errors
+    assert_same(load_results(out), first.records)

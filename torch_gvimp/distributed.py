@@ -13,7 +13,9 @@ together on its own CPU (or GPU). With ``out`` set, each finished shard is writt
 ``out/shard-XXXXX.npz`` atomically (temporary file + ``os.replace``) as soon as it arrives, and a
 rerun with the same inputs skips the shards already on disk (resume after an interruption).
 A problem that fails (bad settings, a solver error, a non-finite result) gets its error message
-recorded; the rest of its shard goes on.
+recorded; the rest of its shard goes on. A Ray task that fails itself (a crashed worker, a
+cancellation from an interrupted run still on its way) is submitted once more; if it fails again
+its problems record ``"worker failed: ..."``, and a resumed run computes that shard again.
 
 Ray is optional (``pip install -e ".[distributed]"``); without it, or with ``backend="local"``,
 the same shards run one after the other in this process.
@@ -503,7 +505,8 @@ def plan_many(problems, planner=None, num_workers: int = 1, address: str | None 
                 meta, recs = _read_shard(path)
             except ValueError:
                 continue                                      # damaged: recompute it
-            if meta.get("fingerprint") == shard_fp[s] and [r["index"] for r in recs] == idx:
+            crashed = all(str(r.get("error", "")).startswith(WORKER_FAILED) for r in recs)
+            if meta.get("fingerprint") == shard_fp[s] and [r["index"] for r in recs] == idx and not crashed:
                 results[s] = recs
                 skipped.append(s)
     todo = [s for s in range(len(shards)) if s not in results]
@@ -588,25 +591,12 @@ def _run_ray(todo, shards, problems, planner, num_workers, address, device, gpus
     if gpus_per_worker is None:
         gpus_per_worker = 1 if (device != "cpu" and torch.cuda.is_available()) else 0
     remote = ray.remote(_remote_shard).options(num_cpus=max(1, threads), num_gpus=gpus_per_worker, max_retries=1)
-    pending = {}
-    queue = list(todo)
+    pending: dict = {}
     try:
-        while queue or pending:
-            while queue and len(pending) < num_workers:
-                s = queue.pop(0)
-                ref = remote.remote([problems[i] for i in shards[s]], planner, device, threads)
-                pending[ref] = s
-            # a timeout, so that Ctrl-C / SIGTERM are handled while tasks run (ray.wait blocks in C++)
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
-            for ref in ready:
-                s = pending.pop(ref)
-                try:
-                    recs, dev = ray.get(ref)
-                except Exception as err:     # the task itself died: every problem of the shard records it
-                    msg = _error_text(err).splitlines()[0]
-                    recs, dev = [{"error": f"worker failed: {msg}", "id": str(problems[i].get("id", ""))}
-                                 for i in shards[s]], "?"
-                finish(s, recs, dev)
+        _schedule(ray, lambda s: remote.remote([problems[i] for i in shards[s]], planner, device, threads),
+                  todo, num_workers, pending, finish,
+                  lambda s, msg: [{"error": f"{WORKER_FAILED}{msg}", "id": str(problems[i].get("id", ""))}
+                                  for i in shards[s]])
     except BaseException:
         if not started:              # an outside cluster: stop our tasks (ray.shutdown below does it otherwise)
             _cancel_and_wait(ray, list(pending))
@@ -614,6 +604,41 @@ def _run_ray(todo, shards, problems, planner, num_workers, address, device, gpus
     finally:
         if started:
             ray.shutdown()
+
+
+#: times a shard is submitted before a failure of the task itself (not of one of its problems,
+#: which is recorded in the shard) is recorded for every problem of the shard
+SHARD_ATTEMPTS = 2
+#: the start of the error recorded for the problems of a shard whose task failed SHARD_ATTEMPTS times;
+#: such a shard is computed again when the run is resumed
+WORKER_FAILED = "worker failed: "
+
+
+def _schedule(ray, submit, todo, num_workers, pending, finish, failed_records) -> None:
+    """Run the shards ``todo`` as Ray tasks, at most ``num_workers`` at once, calling
+    ``finish(s, recs, device)`` as each ends. ``submit(s)`` starts shard s and returns its
+    ObjectRef; ``pending`` (ref → shard) holds the running ones, so that a caller interrupted
+    can cancel them. A task that raises (a worker that crashed, a cancellation of an interrupted
+    run still on its way to the worker) is submitted again, up to :data:`SHARD_ATTEMPTS` times in
+    all; then ``failed_records(s, message)`` are its records."""
+    queue, attempts = list(todo), {}
+    while queue or pending:
+        while queue and len(pending) < num_workers:
+            s = queue.pop(0)
+            attempts[s] = attempts.get(s, 0) + 1
+            pending[submit(s)] = s
+        # a timeout, so that Ctrl-C / SIGTERM are handled while tasks run (ray.wait blocks in C++)
+        ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+        for ref in ready:
+            s = pending.pop(ref)
+            try:
+                recs, dev = ray.get(ref)
+            except Exception as err:     # the task itself died, not one of its problems
+                if attempts[s] < SHARD_ATTEMPTS:
+                    queue.insert(0, s)
+                    continue
+                recs, dev = failed_records(s, _error_text(err).splitlines()[0]), "?"
+            finish(s, recs, dev)
 
 
 #: seconds an interrupted run waits for its cancelled tasks to end on an outside cluster
