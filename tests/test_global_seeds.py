@@ -131,6 +131,27 @@ def test_gvi_from_global_seeds_is_collision_free_where_the_straight_line_is_not(
     assert bool(tgd.own_check(maze, seeded.mean).passed.any())
 
 
+def test_searches_caps_the_paths_searched_and_the_rest_are_perturbations(maze, monkeypatch):
+    """With searches=1, one RRT-Connect path is searched for and shortcut; the other seeds are
+    perturbations of its mean that keep its ends (within 2 cm) and differ from it and from each
+    other by more than 3 cm somewhere."""
+    from torch_gvimp.seeding import means
+    calls = []
+    real = means.rrt_connect
+    monkeypatch.setattr(means, "rrt_connect", lambda *a, **k: calls.append(1) or real(*a, **k))
+    m = global_seed_means(maze, 3, torch.Generator().manual_seed(0), time_budget=30.0, searches=1)
+    assert len(calls) == 1 and m is not None and m.shape == (3, maze.n_states, 4)
+    ends = m[:, [0, -1], :2]                    # the positions at the start and the goal
+    assert float((ends[1:] - ends[:1]).abs().max()) < 0.02
+    gaps = [float((m[i, :, :2] - m[j, :, :2]).abs().max()) for i, j in ((0, 1), (0, 2), (1, 2))]
+    assert min(gaps) > 0.03, gaps
+    calls.clear()
+    assert global_seed_means(maze, 3, torch.Generator().manual_seed(0), time_budget=30.0).shape[0] == 3
+    assert len(calls) >= 3                      # by default one search per seed (at least)
+    with pytest.raises(ValueError, match="searches"):
+        global_seed_means(maze, 3, searches=0)
+
+
 def test_validity_tolerates_a_tight_goal_but_never_deeper(maze):
     """A goal whose sphere touches the wall by 1 cm: the strict check refuses it; with the
     boundary neighbourhood a path leaves it, no configuration deeper than the goal itself."""

@@ -86,6 +86,17 @@ def test_the_maze_is_solved_by_the_global_round_and_clear_on_the_exact_boxes(maz
     assert not any(s.stage.startswith("global") for s in off.report.stages)
 
 
+def test_the_global_round_searches_and_shortcuts_as_the_strategy_says(maze, monkeypatch):  # noqa: F811
+    from torch_gvimp import seeding
+    seen, real = [], seeding.global_seed_means
+    monkeypatch.setattr(seeding, "global_seed_means", lambda *a, **k: seen.append(k) or real(*a, **k))
+    r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), seeds=3,
+                               strategy=dict(time_budget=0, global_searches=1, global_shortcut_rounds=3))
+    assert r.report.passed and seen[-1]["searches"] == 1 and seen[-1]["shortcut_rounds"] == 3
+    tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), seeds=3, strategy=dict(time_budget=0))
+    assert seen[-1]["searches"] == 3 and seen[-1]["shortcut_rounds"] == tgd.Strategy.global_shortcut_rounds
+
+
 def test_no_stage_starts_after_the_time_budget(maze):  # noqa: F811
     r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=1e-6))
     assert [s.stage for s in r.report.stages] == ["plan 0"] and not r.report.passed
@@ -106,6 +117,12 @@ def test_strategy_checks_its_new_fields():
         tgd.Strategy(map_iterations_passing=-1)
     with pytest.raises(tg.checks.SettingError, match="check_self_clearance"):
         tgd.Strategy(check_self_clearance=-0.001)
+    with pytest.raises(tg.checks.SettingError, match="check_exact_clearance"):
+        tgd.Strategy(check_exact_clearance=-0.001)
+    with pytest.raises(tg.checks.SettingError, match="global_searches"):
+        tgd.Strategy(global_searches=0)
+    with pytest.raises(tg.checks.SettingError, match="global_shortcut_rounds"):
+        tgd.Strategy(global_shortcut_rounds=-1)
     assert tgd.Strategy(map_gn_iterations=None).map_gn_iterations is None
 
 
@@ -124,6 +141,34 @@ def test_the_own_check_asks_its_self_clearance_of_every_sphere_pair():
     st = replace(tgd.strategy_defaults(wam), check_self_clearance=0.031, boundary_depth=0.0)   # no end tolerance
     assert not bool(tgd._strategy_check(p, m, st).passed[0])
     assert bool(tgd._strategy_check(p, m, replace(st, check_self_clearance=0.0)).passed[0])
+    assert bool(tgd.own_check(p, m, exact_clearance=1.0).passed[0])      # the WAM has no exactly modelled link
+
+
+def test_the_own_check_asks_its_exact_clearance_between_spheres_and_the_base_plate():
+    """The UR5 (its base plate and cable stub modelled exactly) held still with its upper arm hanging
+    beside the stub: the nearest sphere–base row is 1.37 mm clear, the nearest sphere pair 3.24 mm.
+    The exact clearance adds to the self-clearance on those rows only."""
+    from dataclasses import replace
+    from test_limits import far_sdf3
+    f64 = torch.float64
+    ur5 = tg.robots.load("ur5")
+    q0 = torch.tensor([2.77, 2.58, 2.24, -4.45, -1.62, 1.89], dtype=f64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = tg.Problem(ur5, far_sdf3(), q0, q0, **tgd.problem_defaults(ur5))
+    m = p.straight_line()
+    f = p.self_collision_factor
+    d = f.signed_distance_from_centers(ur5.sphere_centers(q0[None]))[0]
+    pairs = f.pairs.shape[0]
+    assert float(d[pairs:].min()) == pytest.approx(0.00137, abs=1e-5)
+    assert float(d[:pairs].min()) == pytest.approx(0.00324, abs=1e-5)
+    assert bool(tgd.own_check(p, m, exact_clearance=0.0013).passed[0])
+    assert not bool(tgd.own_check(p, m, exact_clearance=0.0015).passed[0])
+    assert bool(tgd.own_check(p, m, self_clearance=0.001, exact_clearance=0.0003).passed[0])      # 1.3 mm in all
+    assert not bool(tgd.own_check(p, m, self_clearance=0.001, exact_clearance=0.0005).passed[0])  # 1.5 mm
+    st = replace(tgd.strategy_defaults(ur5), check_exact_clearance=0.0015, boundary_depth=0.0)
+    assert not bool(tgd._strategy_check(p, m, st).passed[0])
+    assert bool(tgd._strategy_check(p, m, replace(st, check_exact_clearance=0.0013)).passed[0])
 
 
 def test_end_tolerance_is_per_sphere_and_fades_out():

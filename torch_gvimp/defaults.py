@@ -20,11 +20,14 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
 1. K seeds in one batch (:func:`torch_gvimp.seeds.for_strategy`): the straight line, GP-bridge perturbations and GP
    means through random via-points, each pulled inside the joint limits; one ``solve``;
 2. the planner's own dense check (:func:`own_check`): each mean GP-interpolated at 10 states per
-   segment, every sphere against the problem's SDF grid, every joint against its limits;
+   segment, every sphere against the problem's SDF grid, every joint against its limits, and
+   with self-collision every checked sphere pair and every sphere against the links the robot
+   models exactly;
 3. if no seed passes: a short polish of the batch with GP-interpolated collision factors (they
    see obstacles between support states), then the check again;
 4. if still none passes (``global_seeds``): a round from K collision-free paths of a batched
-   RRT-Connect on the sphere model (:func:`torch_gvimp.seeding.global_seed_means`), planned at a
+   RRT-Connect on the sphere model (:func:`torch_gvimp.seeding.global_seed_means`; at most
+   ``global_searches`` searched, the rest perturbations of them), planned at a
    tight initial covariance and polished; if GVI-MP leaves the found way, the RRT means themselves
    are own-checked as that round's candidates;
    then, while none passes, up to ``restarts`` more rounds of K fresh seeds (steps 1–3);
@@ -86,6 +89,11 @@ class Strategy:
             is clear on the meshes too.
         check_self_clearance: clearance (metres) the own check asks between the robot's checked
             sphere pairs (the same coverage tolerance, for self-collision).
+        check_exact_clearance: clearance (metres) the own check asks, on top of
+            ``check_self_clearance``, between a sphere and a link the robot models exactly
+            (``robot.exact_links``, e.g. the UR5's base plate): the other link's coverage
+            tolerance there (the shipped UR5's upper-arm box reaches millimetres outside its tube
+            spheres where it passes the base's cable stub).
         limit_tol: joint-limit violation (rad) the own check tolerates.
         polish_iterations: steps of the polish (0: no polish), run on a round's K seeds when none
             of them passes the own check.
@@ -118,6 +126,10 @@ class Strategy:
             (:func:`torch_gvimp.seeding.global_seed_means`) before the restarts; the RRT means
             themselves are own-checked as a last candidate of that round.
         global_budget: seconds the RRT-Connect searches may take.
+        global_searches: most RRT-Connect paths searched for (None: K); the rest of the round's K
+            seeds are perturbations of the found ones.
+        global_shortcut_rounds: rounds of random shortcuts of each found path
+            (:func:`torch_gvimp.seeding.shortcut`).
         global_init_precision: Λ₀ = global_init_precision·I of the round planned from the RRT
             means (a tight initial covariance keeps the first samples near the found way; the
             default 20 spreads them through the obstacles the path threads).
@@ -142,6 +154,7 @@ class Strategy:
     check_margin: float = 0.25
     check_clearance: float = 0.0
     check_self_clearance: float = 0.0
+    check_exact_clearance: float = 0.0
     limit_tol: float = 1e-3
     polish_iterations: int = 6
     polish_interpolation: int = 3
@@ -157,6 +170,8 @@ class Strategy:
     keep_inside_limits: bool = True
     global_seeds: bool = True
     global_budget: float = 1.0
+    global_searches: int | None = None
+    global_shortcut_rounds: int = 20
     global_init_precision: float = 2000.0
     boundary_depth: float = 0.08
     boundary_fade: float = 0.2
@@ -174,6 +189,8 @@ class Strategy:
                       0.005)
         c.nonnegative("check_self_clearance", self.check_self_clearance,
                       "clearance (m) the own check asks between the robot's checked sphere pairs", 0.002)
+        c.nonnegative("check_exact_clearance", self.check_exact_clearance,
+                      "clearance (m) the own check adds between spheres and the robot's exactly modelled links", 0.005)
         c.nonnegative("limit_tol", self.limit_tol, "joint-limit violation (rad) the own check tolerates", 0.001)
         c.integer("polish_iterations", self.polish_iterations, 0, c.MAX_ITERATIONS, "steps of the polish (0: none)", 6)
         c.integer("polish_interpolation", self.polish_interpolation, 0, 1000,
@@ -196,6 +213,11 @@ class Strategy:
         c.choice("keep_inside_limits", self.keep_inside_limits, (True, False), "true or false")
         c.choice("global_seeds", self.global_seeds, (True, False), "true or false")
         c.nonnegative("global_budget", self.global_budget, "seconds of the RRT-Connect global seeds", 1.0)
+        if self.global_searches is not None:
+            c.integer("global_searches", self.global_searches, 1, MAX_SEEDS,
+                      "most RRT-Connect paths of the global round (null: one per seed)", 2)
+        c.integer("global_shortcut_rounds", self.global_shortcut_rounds, 0, 1000,
+                  "shortcut rounds of each RRT-Connect path", 8)
         c.positive("global_init_precision", self.global_init_precision,
                    "initial precision of the round planned from the global seeds", 2000)
         c.nonnegative("boundary_depth", self.boundary_depth, "deepest tolerated contact of a tight start or goal (m)", 0.08)
@@ -246,8 +268,14 @@ KINDS = {
         # of its means already passes, and 6 GVI steps follow it then (10 otherwise: the erd UR5's
         # MAP often fails and needs them) (session 8, seed 31337's table families: Panda 100 / 100
         # and UR5 99 / 100 as before, Panda medians 0.61 / 0.63 s → about 0.45 s)
+        # global_searches 2, global_shortcut_rounds 8: two RRT-Connect paths, each shortcut 8 rounds,
+        # instead of one per seed at 20 rounds, which always filled the 1 s budget (shortcutting took
+        # 0.15-0.3 s a path); check_exact_clearance 2 mm: the shipped UR5's upper-arm box reaches
+        # past its spheres by the base's cable stub, where plans the own check passed at 0.1-1.4 mm
+        # touched on the meshes (session 9, seed 31337's cages: UR5 47 -> 48 of 50, p90 2.13 -> 1.44 s)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20,
-                          map_gn_check_every=10, map_iterations_passing=6),
+                          map_gn_check_every=10, map_iterations_passing=6, global_searches=2,
+                          global_shortcut_rounds=8, check_exact_clearance=0.002),
         over_scene=True,
         # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
         # (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
@@ -353,12 +381,13 @@ class CheckBatch(NamedTuple):
                 zip(self.clearance.tolist(), self.limit_violation.tolist(), selfc, self.passed.tolist())]
 
 
-def _tolerance(per: torch.Tensor, ends: dict, margin: float, depth: float, fade: float) -> torch.Tensor:
+def _tolerance(per: torch.Tensor, ends: dict, margin, depth: float, fade: float) -> torch.Tensor:
     """τ (B, M, K) of :func:`own_check` for distances per (B, M, K) of M states in time order
     (support and interpolated, the ends left out) and K spheres or pairs, with each end's own
-    distances ``ends[name]`` (B or 1, K): ``margin``, lowered near a tolerated tight end, per sphere
-    (see :func:`own_check`)."""
-    tau = per.new_full(per.shape, margin)
+    distances ``ends[name]`` (B or 1, K): ``margin`` (a float, or (K,) one per sphere or pair),
+    lowered near a tolerated tight end, per sphere (see :func:`own_check`)."""
+    margin = torch.as_tensor(margin, dtype=per.dtype, device=per.device)
+    tau = margin.expand(per.shape).clone()
     if depth <= 0 or per.shape[-1] == 0:
         return tau
     M = per.shape[1]
@@ -376,7 +405,7 @@ def _tolerance(per: torch.Tensor, ends: dict, margin: float, depth: float, fade:
 
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
               margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2,
-              clearance: float = 0.0, self_clearance: float = 0.0) -> CheckBatch:
+              clearance: float = 0.0, self_clearance: float = 0.0, exact_clearance: float = 0.0) -> CheckBatch:
     """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid or
     exact primitives, the robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
@@ -384,8 +413,9 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     passes when every sphere j at every such time t clears the scene by τ_j(t) (below), no joint
     leaves its limits by more than ``limit_tol`` and, when the problem has a
     ``self_collision_factor``, every checked sphere pair p keeps ‖c_i − c_j‖ − r_i − r_j ≥ τ_p(t)
-    (margin ``self_clearance``, metres). The reported ``clearance`` and ``self_clearance`` are the
-    smallest over all of them.
+    (margin ``self_clearance``, metres; ``self_clearance + exact_clearance`` for a sphere against a
+    link the robot models exactly, :attr:`~torch_gvimp.robots.URDFRobot.exact_links`). The reported
+    ``clearance`` and ``self_clearance`` are the smallest over all of them.
 
     The margin m = ``clearance`` (metres: the sphere model's coverage tolerance, so that a plan
     clear on the spheres is clear on the meshes they fit) + ``margin_cells`` × the grid's cell
@@ -425,8 +455,10 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         if self_factor is not None:
             pair = self_factor.signed_distance_from_centers(centers)          # (B, M, P)
             if pair.shape[-1]:
+                margin_p = pair.new_full(pair.shape[-1:], self_clearance)
+                margin_p[self_factor.pairs.shape[0]:] += exact_clearance          # the exact-link rows
                 tau_p = _tolerance(pair, {k: self_factor.signed_distance_from_centers(c) for k, c in ends_c.items()},
-                                   self_clearance, boundary_depth, boundary_fade)
+                                   margin_p, boundary_depth, boundary_fade)
                 ok = ok & (pair >= tau_p).flatten(1).all(-1)
                 selfc = pair.flatten(1).amin(-1)
             else:
@@ -438,7 +470,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
 def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:
     """:func:`own_check` with the strategy's settings (what every stage of :func:`plan_with_defaults` runs)."""
     return own_check(problem, mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
-                     st.boundary_fade, st.check_clearance, st.check_self_clearance)
+                     st.boundary_fade, st.check_clearance, st.check_self_clearance, st.check_exact_clearance)
 
 
 def with_interpolation(problem, k: int):
@@ -669,7 +701,9 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     budget = min(st.global_budget, seconds)
     if budget <= 0:
         return None
-    g = global_seed_means(problem, K, generator, budget, boundary_depth=st.boundary_depth)
+    g = global_seed_means(problem, K, generator, budget, boundary_depth=st.boundary_depth,
+                          searches=K if st.global_searches is None else min(K, st.global_searches),
+                          shortcut_rounds=st.global_shortcut_rounds)
     if g is None:
         return None
     pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)

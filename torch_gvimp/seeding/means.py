@@ -131,7 +131,7 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
     other on :func:`~torch_gvimp.seeding.sphere_validity` (obstacles with a margin, self-collision
     when the problem has it, joint limits, ends in slight contact tolerated in their
     neighbourhood), each shortened by :func:`~torch_gvimp.seeding.shortcut` and turned into a
-    mean by :func:`path_to_mean`, until k paths are found or the time budget is spent. While no
+    mean by :func:`path_to_mean`, until k paths (at most ``searches``) are found or the time budget is spent. While no
     path is found the obstacle margin is ``margin`` for a quarter of the budget, then ``fallback_margin``
     (:func:`seed_settings`). If fewer than k paths were found
     the rest are GP-bridge perturbations of the found means (0.3 × the bridge's scale, cycled
@@ -149,7 +149,9 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
             (share of samples drawn near the growing tree, default 0.5: on four WAM cage goals
             plain RRT-Connect found no way in within 15 s, with half the samples local it found
             two), ``boundary_depth`` (the deepest contact of a start or goal the validity
-            tolerates, :class:`~torch_gvimp.seeding.SphereValidity`'s default 0.02 m).
+            tolerates, :class:`~torch_gvimp.seeding.SphereValidity`'s default 0.02 m) and
+            ``searches`` (most paths searched for, default k: the rest are perturbations of the
+            found ones, as when the budget runs out).
 
     Returns:
         (k, N, D) means in the problem's dtype/device, the searched ones first, or None when no
@@ -162,7 +164,7 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         raise ValueError(f"global_seed_means seeds one start/goal pair; this problem has {problem.batch_size}")
     t0 = time.perf_counter()
     st = seed_settings(problem)
-    names = ("batch", "max_nodes", "shortcut_rounds", "local", "boundary_depth")
+    names = ("batch", "max_nodes", "shortcut_rounds", "local", "boundary_depth", "searches")
     extra = {key: settings.pop(key) for key in names if key in settings}
     unknown = set(settings) - set(st)
     if unknown:
@@ -179,7 +181,10 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         return None
     valid = checks[0]
     means = []
-    while len(means) < k:
+    searches = extra.get("searches", k)
+    if not (isinstance(searches, int) and not isinstance(searches, bool) and searches >= 1):
+        raise ValueError(f"searches must be an integer >= 1, got {searches!r}")
+    while len(means) < min(k, searches):
         elapsed = time.perf_counter() - t0
         left = time_budget - elapsed
         if left <= 0:
