@@ -87,14 +87,19 @@ def _erd(rel):
 
 def _urdf_robot(entry_urdf, **kw):
     """A builder of ``tg.URDFRobot(urdf, **kw)`` with the entry's locked joints (on versions whose
-    URDFRobot takes ``locked_joints``; older ones fail on the Panda's mimic finger, reported)."""
+    URDFRobot takes ``locked_joints``; older ones fail on the Panda's mimic finger, reported) and
+    the entry's SRDF for its skipped self-collision pairs, as a MoveIt user brings URDF and SRDF
+    together (the judge skips the same pairs)."""
     def build(entry):
         import inspect
         import torch_gvimp as tg
         extra = {}
         if entry.locked and "locked_joints" in inspect.signature(tg.URDFRobot).parameters:
             extra["locked_joints"] = dict(entry.locked)
-        return tg.URDFRobot(entry_urdf(), **kw, **extra)
+        robot = tg.URDFRobot(entry_urdf(), **kw, **extra)
+        if entry.srdf is not None:
+            robot.srdf_file = entry.srdf()
+        return robot
     return build
 
 

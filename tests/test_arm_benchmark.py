@@ -150,3 +150,19 @@ def test_a_plan_that_misses_its_ends_fails():
     near[0, 2] -= 0.005
     assert ab.judge_ends({"env": True, "env_self": False}, near, start, goal) == {
         "env": True, "env_self": False, "end_error": pytest.approx(0.005), "ends_ok": True}
+
+
+def test_an_example_robot_data_arm_is_planned_with_the_srdf_its_judge_reads():
+    """The planner of erd_ur5 skips what ur5_gripper.srdf disables, as MoveIt would with that URDF
+    and SRDF: before, it sampled its own pairs and kept forearm_link–wrist_2_link, whose fitted
+    spheres overlap by about 1 cm in plans that are clear on the meshes."""
+    from torch_gvimp.robots.self_pairs import parse_srdf, self_pairs
+    entry = bs.ROBOTS["erd_ur5"]
+    robot = entry.planner_robot(entry)
+    sp = self_pairs(robot)
+    assert sp.source == str(entry.srdf())
+    disabled = {frozenset((a, b)) for a, b, _ in parse_srdf(entry.srdf())}
+    assert frozenset(("forearm_link", "wrist_2_link")) in disabled
+    checked = {frozenset(pair) for pair in sp.link_pairs}
+    assert checked and not checked & disabled
+    assert frozenset(("upper_arm_link", "wrist_2_link")) in checked     # a pair the SRDF leaves on

@@ -65,6 +65,24 @@ def test_own_check_tolerates_a_tight_goal_but_never_deeper_nor_later():
     assert not bool(tgd.own_check(deep, path, points=10, boundary_depth=0.02).passed[0])
 
 
+def test_with_a_boundary_slope_a_sphere_may_leave_a_tight_goal_but_not_slide_along_the_wall():
+    """Goal 1 cm into the wall, the tolerance over the whole duration (fade 1): the straight
+    approach away from the wall passes at slope 0.5 (its clearance grows as fast as it moves);
+    a path whose last segment slides 10 cm along the wall at the goal's depth passes at slope 0
+    and is refused at slope 0.5."""
+    p = wall_problem(0.99)
+    N = p.n_states
+    away = straight_x(p, torch.linspace(4.0, 0.99, N, dtype=torch.float64))
+    slide = away.clone()
+    slide[0, -2, :2] = torch.tensor([0.99, 0.1], dtype=torch.float64)
+    kw = dict(points=10, boundary_depth=0.02, boundary_fade=1.0)
+    assert bool(tgd.own_check(p, away, boundary_slope=0.5, **kw).passed[0])
+    assert bool(tgd.own_check(p, slide, **kw).passed[0])
+    assert not bool(tgd.own_check(p, slide, boundary_slope=0.5, **kw).passed[0])
+    st = tgd.Strategy(boundary_depth=0.02, boundary_fade=1.0, boundary_slope=0.5)
+    assert not bool(tgd._strategy_check(p, slide, st).passed[0])           # the field reaches the check
+
+
 def test_a_tight_goal_gets_every_stage_and_a_plan_that_passes():
     p = wall_problem(0.995)
     gen = torch.Generator().manual_seed(0)
@@ -119,6 +137,8 @@ def test_strategy_checks_its_new_fields():
         tgd.Strategy(check_self_clearance=-0.001)
     with pytest.raises(tg.checks.SettingError, match="check_exact_clearance"):
         tgd.Strategy(check_exact_clearance=-0.001)
+    with pytest.raises(tg.checks.SettingError, match="boundary_slope"):
+        tgd.Strategy(boundary_slope=-0.1)
     with pytest.raises(tg.checks.SettingError, match="global_searches"):
         tgd.Strategy(global_searches=0)
     with pytest.raises(tg.checks.SettingError, match="global_shortcut_rounds"):
@@ -188,6 +208,16 @@ def test_end_tolerance_is_per_sphere_and_fades_out():
     deep = {"start": ends["start"], "goal": torch.tensor([[-0.03, 0.05]], dtype=f64)}
     assert torch.equal(tgd._tolerance(per, deep, 0.005, 0.02, 0.2), torch.full_like(per, 0.005))
     assert torch.equal(tgd._tolerance(per, ends, 0.005, 0.0, 0.2), torch.full_like(per, 0.005))
+    # with a slope, a sphere 2 cm from where it is at the goal asks −0.01 − 1e-4 + 0.5 · 0.02 at
+    # s = 0.9 instead (more than the fade's value there); one that has not moved keeps the fade's
+    motion = {"start": torch.zeros(1, 9, 2, dtype=f64), "goal": torch.zeros(1, 9, 2, dtype=f64)}
+    motion["goal"][0, 8, 0] = 0.02
+    sloped = tgd._tolerance(per, ends, 0.005, 0.02, 0.2, motion, 0.5)
+    assert float(sloped[0, 8, 0]) == pytest.approx(-0.01 - 1e-4 + 0.5 * 0.02)
+    motion["goal"][0, 8, 0] = 0.0
+    assert torch.equal(tgd._tolerance(per, ends, 0.005, 0.02, 0.2, motion, 0.5), tau)
+    motion["goal"][0, 8, 0] = 0.5                                   # far from its goal position: the margin
+    assert float(tgd._tolerance(per, ends, 0.005, 0.02, 0.2, motion, 0.5)[0, 8, 0]) == pytest.approx(0.005)
 
 
 def test_a_goal_in_self_contact_is_left_when_tolerated():

@@ -142,6 +142,9 @@ class Strategy:
         boundary_fade: the share of the duration over which that tolerance fades out, from the
             end's own clearance at the end to the full margin, with the square of the time from
             that end (an arm at rest leaves a configuration that way).
+        boundary_slope: near a tight end, how much clearer than at that end a sphere must be per
+            metre it has moved from where it is there (0: no nearer than at the end, wherever
+            it is; see :func:`own_check`).
         time_budget: seconds after which no further stage starts and a running one stops at the
             end of its current iteration (each solve gets ``time_limit`` = what is left; 0: no
             budget). The global search gets at most what is left of it.
@@ -175,6 +178,7 @@ class Strategy:
     global_init_precision: float = 2000.0
     boundary_depth: float = 0.08
     boundary_fade: float = 0.2
+    boundary_slope: float = 0.0
     time_budget: float = 2.5
 
     def __post_init__(self):
@@ -222,6 +226,8 @@ class Strategy:
                    "initial precision of the round planned from the global seeds", 2000)
         c.nonnegative("boundary_depth", self.boundary_depth, "deepest tolerated contact of a tight start or goal (m)", 0.08)
         c.unit_step("boundary_fade", self.boundary_fade, "share of the duration the end contact tolerance fades over", 0.2)
+        c.nonnegative("boundary_slope", self.boundary_slope,
+                      "clearance near a tight end asked per metre a sphere moved from its end position", 0.5)
         c.nonnegative("time_budget", self.time_budget, "seconds after which no further stage starts (0: none)", 2.5)
 
 
@@ -381,11 +387,14 @@ class CheckBatch(NamedTuple):
                 zip(self.clearance.tolist(), self.limit_violation.tolist(), selfc, self.passed.tolist())]
 
 
-def _tolerance(per: torch.Tensor, ends: dict, margin, depth: float, fade: float) -> torch.Tensor:
+def _tolerance(per: torch.Tensor, ends: dict, margin, depth: float, fade: float, motion: dict | None = None,
+               slope: float = 0.0) -> torch.Tensor:
     """τ (B, M, K) of :func:`own_check` for distances per (B, M, K) of M states in time order
     (support and interpolated, the ends left out) and K spheres or pairs, with each end's own
     distances ``ends[name]`` (B or 1, K): ``margin`` (a float, or (K,) one per sphere or pair),
-    lowered near a tolerated tight end, per sphere (see :func:`own_check`)."""
+    lowered near a tolerated tight end, per sphere (see :func:`own_check`). With ``motion``
+    (end name → (B, M, K) how far each sphere is from where it is at that end) and ``slope`` > 0,
+    the lowered τ is at least the end's distance + ``slope`` × that displacement."""
     margin = torch.as_tensor(margin, dtype=per.dtype, device=per.device)
     tau = margin.expand(per.shape).clone()
     if depth <= 0 or per.shape[-1] == 0:
@@ -399,13 +408,16 @@ def _tolerance(per: torch.Tensor, ends: dict, margin, depth: float, fade: float)
         # from rest an arm leaves a configuration with the square of the time: so does the tolerance
         ramp = (dist / fade).clamp(max=1.0).square()[None, :, None] if fade > 0 else torch.ones_like(dist)[None, :, None]
         tau_e = ce - 1e-4 + (margin - ce + 1e-4) * ramp
+        if motion is not None and slope > 0:       # leave the contact, do not slide along it
+            tau_e = torch.maximum(tau_e, ce - 1e-4 + slope * motion[name])
         tau = torch.where(tight, torch.minimum(tau, tau_e), tau)
     return tau
 
 
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
               margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2,
-              clearance: float = 0.0, self_clearance: float = 0.0, exact_clearance: float = 0.0) -> CheckBatch:
+              clearance: float = 0.0, self_clearance: float = 0.0, exact_clearance: float = 0.0,
+              boundary_slope: float = 0.0) -> CheckBatch:
     """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid or
     exact primitives, the robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
@@ -429,7 +441,10 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     grasp 3–10 mm from an object), as MoveIt lets a plan leave a start in slight contact, but no
     sphere may come nearer than it is at that end, spheres clear at the end must keep the full
     margin, and the tolerance is gone after ``boundary_fade`` of the duration. The same holds for
-    self-collision pairs in contact at an end. ``boundary_depth`` = 0: no tolerance."""
+    self-collision pairs in contact at an end. ``boundary_depth`` = 0: no tolerance. With
+    ``boundary_slope`` k > 0, a sphere tolerated near an end that is δ_j(s) from where it is at
+    that end must also clear the scene by c_e,j − 1e-4 + k·δ_j(s) (up to m): it may leave its
+    contact, but not slide along it (its mesh would sweep through what the sphere only touches)."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
@@ -441,8 +456,10 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         ends_q = {name: st[:, :n] for name, st in (("start", problem.start_state), ("goal", problem.goal_state))}
         ends_c = {name: problem.robot.sphere_centers(v.to(q)) for name, v in ends_q.items()}
         margin = clearance + margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
+        motion = ({k: (centers - c.to(centers)[:, None]).norm(dim=-1) for k, c in ends_c.items()}
+                  if boundary_slope > 0 else None)                   # (B, M, S) from each end's centres
         tau = _tolerance(env, {k: obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}, margin,
-                         boundary_depth, boundary_fade)
+                         boundary_depth, boundary_fade, motion, boundary_slope)
         ok = (env >= tau).flatten(1).all(-1)
         clear = env.flatten(1).amin(-1) if env.shape[-1] else env.new_full((B,), float("inf"))
         viol = torch.zeros_like(clear)
@@ -470,7 +487,8 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
 def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:
     """:func:`own_check` with the strategy's settings (what every stage of :func:`plan_with_defaults` runs)."""
     return own_check(problem, mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
-                     st.boundary_fade, st.check_clearance, st.check_self_clearance, st.check_exact_clearance)
+                     st.boundary_fade, st.check_clearance, st.check_self_clearance, st.check_exact_clearance,
+                     st.boundary_slope)
 
 
 def with_interpolation(problem, k: int):
