@@ -194,7 +194,7 @@ class Strategy:
         c.nonnegative("check_self_clearance", self.check_self_clearance,
                       "clearance (m) the own check asks between the robot's checked sphere pairs", 0.002)
         c.nonnegative("check_exact_clearance", self.check_exact_clearance,
-                      "clearance (m) the own check adds between spheres and the robot's exactly modelled links", 0.005)
+                      "clearance (m) the own check adds between spheres and the robot's exactly modelled links", 0.002)
         c.nonnegative("limit_tol", self.limit_tol, "joint-limit violation (rad) the own check tolerates", 0.001)
         c.integer("polish_iterations", self.polish_iterations, 0, c.MAX_ITERATIONS, "steps of the polish (0: none)", 6)
         c.integer("polish_interpolation", self.polish_interpolation, 0, 1000,
@@ -720,7 +720,7 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     if budget <= 0:
         return None
     g = global_seed_means(problem, K, generator, budget, boundary_depth=st.boundary_depth,
-                          searches=K if st.global_searches is None else min(K, st.global_searches),
+                          searches=K if st.global_searches is None else st.global_searches,
                           shortcut_rounds=st.global_shortcut_rounds)
     if g is None:
         return None

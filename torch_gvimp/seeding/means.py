@@ -170,6 +170,9 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
     if unknown:
         raise ValueError(f"unknown setting(s) {sorted(unknown)}; known: {sorted(st) + list(names)}")
     st.update(settings)
+    searches = extra.get("searches", k)
+    if not (isinstance(searches, int) and not isinstance(searches, bool) and searches >= 1):
+        raise ValueError(f"searches must be an integer >= 1, got {searches!r}")
     batch, max_nodes = extra.get("batch", 32), extra.get("max_nodes", 32768)
     n = problem.dof
     start, goal = problem.start_state[0, :n], problem.goal_state[0, :n]
@@ -181,9 +184,6 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         return None
     valid = checks[0]
     means = []
-    searches = extra.get("searches", k)
-    if not (isinstance(searches, int) and not isinstance(searches, bool) and searches >= 1):
-        raise ValueError(f"searches must be an integer >= 1, got {searches!r}")
     while len(means) < min(k, searches):
         elapsed = time.perf_counter() - t0
         left = time_budget - elapsed
