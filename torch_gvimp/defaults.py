@@ -39,7 +39,11 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    takes the place of round 0's polish (step 3), before the global round;
 6. the plan handed out (``result.report.best_index``, a :class:`~torch_gvimp.result.PlanReport`) is the lowest total objective V among the
    seeds that pass the own check (the paper's risk measure, restricted to plans the planner itself
-   finds collision free), else the lowest V of the last stage, reported as failed.
+   finds collision free), else the lowest V of the last stage, reported as failed;
+7. a plan that passed is refined (``refine_iterations`` > 0, the 3-D arms' default): a few GVI
+   steps from its (μ, Λ) at a smaller hinge ε and a lower temperature, which relax the mean toward
+   the GP prior's smooth path where the scene leaves room; the refined plan is handed out when it
+   passes the own check too, else the unrefined one.
 
 Steps 3–5 run only when needed, so a typical plan costs one batched solve; no step starts after
 ``time_budget`` seconds, and a running step stops at the end of the iteration that crosses it. A
@@ -145,6 +149,16 @@ class Strategy:
         boundary_slope: near a tight end, how much clearer than at that end a sphere must be per
             metre it has moved from where it is there (0: no nearer than at the end, wherever
             it is; see :func:`own_check`).
+        refine_iterations: GVI steps of the refinement of the plan handed out, run once a plan
+            has passed the own check (0: none): from that plan's (μ, Λ), on the problem with the
+            obstacle hinge's ε = ``refine_epsilon``, at ``refine_temperature``. The refined plan
+            is handed out when it passes the own check too, else the unrefined one. The hinge at
+            the problem's ε holds a plan well off the scene while it is still finding its way; once
+            it has one, a smaller ε and a lower temperature let the mean relax toward the GP
+            prior's smooth path wherever the scene leaves room (the own check still asks its full
+            clearance).
+        refine_epsilon: ε (workspace units) of the refinement (None: the problem's own ε).
+        refine_temperature: temperature of the refinement (None: the planner's last).
         time_budget: seconds after which no further stage starts and a running one stops at the
             end of its current iteration (each solve gets ``time_limit`` = what is left; 0: no
             budget). The global search gets at most what is left of it.
@@ -179,6 +193,9 @@ class Strategy:
     boundary_depth: float = 0.08
     boundary_fade: float = 0.2
     boundary_slope: float = 0.0
+    refine_iterations: int = 0
+    refine_epsilon: float | None = None
+    refine_temperature: float | None = None
     time_budget: float = 2.5
 
     def __post_init__(self):
@@ -228,6 +245,14 @@ class Strategy:
         c.unit_step("boundary_fade", self.boundary_fade, "share of the duration the end contact tolerance fades over", 0.2)
         c.nonnegative("boundary_slope", self.boundary_slope,
                       "clearance near a tight end asked per metre a sphere moved from its end position", 0.5)
+        c.integer("refine_iterations", self.refine_iterations, 0, c.MAX_ITERATIONS,
+                  "GVI steps refining the plan handed out (0: none)", 10)
+        if self.refine_epsilon is not None:
+            c.nonnegative("refine_epsilon", self.refine_epsilon, "the hinge's ε while refining (null: the problem's)",
+                          0.05)
+        if self.refine_temperature is not None:
+            c.positive("refine_temperature", self.refine_temperature,
+                       "temperature of the refinement (null: the planner's last)", 1.0)
         c.nonnegative("time_budget", self.time_budget, "seconds after which no further stage starts (0: none)", 2.5)
 
 
@@ -279,9 +304,15 @@ KINDS = {
         # 0.15-0.3 s a path); check_exact_clearance 2 mm: the shipped UR5's upper-arm box reaches
         # past its spheres by the base's cable stub, where plans the own check passed at 0.1-1.4 mm
         # touched on the meshes (session 9, seed 31337's cages: UR5 47 -> 48 of 50, p90 2.13 -> 1.44 s)
+        # refine 8 steps at ε 3 cm, T = 1 (the MAP stage's): the hinge at ε = 15 cm keeps the plan
+        # bent away from walls it could pass straight by (session 10, seed 31337, median ∫‖q̈‖² box
+        # 0.75 -> 0.39 Panda, 0.73 -> 0.21 UR5, UR5 thin shelf 2.88 -> 1.23; the Panda's other families and
+        # the UR5's shelves about halved, the UR5's tables and cage 0-8 % lower;
+        # success 349 -> 348 Panda (a budget-bound shelf problem), 346 UR5; about 0.04 s a plan)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20,
                           map_gn_check_every=10, map_iterations_passing=6, global_searches=2,
-                          global_shortcut_rounds=8, check_exact_clearance=0.002),
+                          global_shortcut_rounds=8, check_exact_clearance=0.002, refine_iterations=8,
+                          refine_epsilon=0.03, refine_temperature=1.0),
         over_scene=True,
         # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
         # (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
@@ -663,9 +694,14 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     use = ok if st.select == "checked" and passed else torch.ones_like(ok)
     best = offset + int(torch.argmin(torch.where(use, total, torch.full_like(total, float("inf")))))
     passed = bool(ok[best - offset])
+    if passed and st.refine_iterations and time_left() > 0:
+        refined = _refine(run, problem, planner, st, T_end, last, best - offset)
+        if refined is not None:
+            rounds.append(refined)
+            last, best = refined[0], offset + len(last.mean)
     out = _concat([r[0] for r in rounds]) if len(rounds) > 1 else last
     out.problem = last.problem
-    out.iterations = sum(s.iterations for s in stages if s.stage.startswith(("plan", "polish")))
+    out.iterations = sum(s.iterations for s in stages if s.stage.startswith(("plan", "polish", "refine")))
     out.wall_time = time.perf_counter() - t0
     out.settings = dict(last.settings)
     out.report = PlanReport(best_index=best, passed=passed, checks=tuple(c for r in rounds for c in r[1].rows()),
@@ -731,6 +767,22 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     # GVI-MP left the way the search found: hand out the found path if the own check passes it
     raw, raw_check = run("global path", _replace(planner, planner.temperature_at(0), 0), problem, g)
     return _raw_or(run, raw, raw_check, res, check)
+
+
+def _refine(run, problem, planner, st, T_end, res, b):
+    """The refinement (``st.refine_*``) of row b of the stage result ``res``, the plan to be
+    handed out: GVI steps from its (μ, Λ) on ``problem`` at ε = ``st.refine_epsilon``. Returns
+    (result, check) of that one row when it passes the own check, else None (and the stage keeps
+    no rows)."""
+    prob = problem if st.refine_epsilon is None else problem.with_epsilon(st.refine_epsilon)
+    T = T_end if st.refine_temperature is None else st.refine_temperature
+    one = slice(b, b + 1)
+    ref, check = run("refine", _replace(planner, T, st.refine_iterations), prob, res.mean[one],
+                     res.precision.index(one))
+    if bool(check.passed.all()):
+        return ref, check
+    run.drop_last()
+    return None
 
 
 def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):

@@ -352,6 +352,19 @@ class Problem:
             out.gp.weight = self.gp.weight[idx]
         return out
 
+    def with_epsilon(self, epsilon: float) -> "Problem":
+        """The same problem with the obstacle hinge's safety distance ε = ``epsilon`` (its fade
+        from tight ends, σ_obs, the scene and every other factor shared): a shallow copy."""
+        import copy
+        self.check_settings(epsilon=epsilon)
+        if epsilon == self.epsilon:
+            return self
+        out = copy.copy(self)
+        out.epsilon = epsilon
+        out.obstacle = ObstacleFactor(self.robot, self.sdf, epsilon, self.sigma_obs)
+        out.state_factors = [out.obstacle if f is self.obstacle else f for f in self.state_factors]
+        return out
+
     def straight_line(self, batch: int = 1) -> torch.Tensor:
         """Straight line in configuration space with velocity (goal − start)/total_time: (B, N, D)."""
         q0, q1 = self.start_state[:, : self.dof], self.goal_state[:, : self.dof]
