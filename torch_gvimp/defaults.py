@@ -590,10 +590,12 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
 
     Returns:
         a :class:`~torch_gvimp.PlanResult` holding every seed of every round that ran, in order
-        (K per round; ``mean`` (K·rounds, N, D), costs, history and covariances alike). A
-        polished round's ``costs`` are those of the interpolated problem, and its ``history``
-        continues through the polish (shorter histories are padded with their last row).
-        ``result.problem`` is the problem the best seed's stage ran on. ``result.report`` is the
+        (K per round; ``mean`` (K·rounds, N, D), costs, history and covariances alike), and last
+        the refined plan when a refinement was kept (one row, handed out; its costs are those of
+        the problem at ``refine_epsilon``). A polished round's ``costs`` are those of the
+        interpolated problem, and its ``history`` continues through the polish (shorter
+        histories are padded with their last row). ``result.problem`` is the problem the best
+        seed's stage ran on (with a kept refinement, the problem at ``refine_epsilon``). ``result.report`` is the
         :class:`~torch_gvimp.result.PlanReport`: ``best_index``, ``passed`` (whether the best seed
         passed the own check), ``checks`` (one :class:`~torch_gvimp.result.OwnCheck` per row),
         ``stages`` and ``strategy``; ``wall_time`` is the whole call.
