@@ -120,30 +120,22 @@ def test_no_stage_starts_after_the_time_budget(maze):  # noqa: F811
     assert [s.stage for s in r.report.stages] == ["plan 0"] and not r.report.passed
 
 
-def test_strategy_checks_its_new_fields():
-    with pytest.raises(tg.checks.SettingError, match="boundary_fade"):
-        tgd.Strategy(boundary_fade=0.0)
-    with pytest.raises(tg.checks.SettingError, match="time_budget"):
-        tgd.Strategy(time_budget=-1.0)
-    with pytest.raises(tg.checks.SettingError, match="map_first"):
-        tgd.Strategy(map_first="yes")
-    with pytest.raises(tg.checks.SettingError, match="map_gn_iterations"):
-        tgd.Strategy(map_gn_iterations=0)
-    with pytest.raises(tg.checks.SettingError, match="map_gn_check_every"):
-        tgd.Strategy(map_gn_check_every=-1)
-    with pytest.raises(tg.checks.SettingError, match="map_iterations_passing"):
-        tgd.Strategy(map_iterations_passing=-1)
-    with pytest.raises(tg.checks.SettingError, match="check_self_clearance"):
-        tgd.Strategy(check_self_clearance=-0.001)
-    with pytest.raises(tg.checks.SettingError, match="check_exact_clearance"):
-        tgd.Strategy(check_exact_clearance=-0.001)
-    with pytest.raises(tg.checks.SettingError, match="boundary_slope"):
-        tgd.Strategy(boundary_slope=-0.1)
-    with pytest.raises(tg.checks.SettingError, match="global_searches"):
-        tgd.Strategy(global_searches=0)
-    with pytest.raises(tg.checks.SettingError, match="global_shortcut_rounds"):
-        tgd.Strategy(global_shortcut_rounds=-1)
-    assert tgd.Strategy(map_gn_iterations=None).map_gn_iterations is None
+BAD_STRATEGY_FIELDS = [("boundary_fade", 0.0), ("time_budget", -1.0), ("map_first", "yes"), ("map_gn_iterations", 0),
+                       ("map_gn_check_every", -1), ("map_iterations_passing", -1), ("check_self_clearance", -0.001),
+                       ("check_exact_clearance", -0.001), ("boundary_slope", -0.1), ("global_searches", 0),
+                       ("global_shortcut_rounds", -1), ("refine_iterations", -1), ("refine_epsilon", -0.01),
+                       ("refine_temperature", 0.0)]
+
+
+@pytest.mark.parametrize("name,value", BAD_STRATEGY_FIELDS)
+def test_strategy_checks_its_new_fields(name, value):
+    with pytest.raises(tg.checks.SettingError, match=name):
+        tgd.Strategy(**{name: value})
+
+
+def test_strategy_fields_that_may_be_null():
+    for name in ("map_gn_iterations", "global_searches", "refine_epsilon", "refine_temperature"):
+        assert getattr(tgd.Strategy(**{name: None}), name) is None
 
 
 def test_the_own_check_asks_its_self_clearance_of_every_sphere_pair():

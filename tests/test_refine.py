@@ -51,7 +51,7 @@ def test_the_refinement_relaxes_the_plan_toward_the_prior_and_is_handed_out():
     assert bool(tgd._strategy_check(p, r.mean[k:], st).passed[0])
 
 
-def test_a_refinement_that_fails_the_own_check_is_not_handed_out(monkeypatch):
+def test_a_refinement_that_fails_the_own_check_is_not_handed_out():
     """Refined at ε = 0 and a low temperature, the plan relaxes onto the wall's corner and fails
     the own check's margin: the unrefined plan is handed out and the refine stage keeps no rows."""
     p = wall_problem(-4.0)                                       # behind the wall: around its end
@@ -72,13 +72,3 @@ def test_no_refinement_for_a_failed_plan_or_when_it_is_off(maze):  # noqa: F811
     off = tgd.plan_with_defaults(wall_problem(1.05), generator=torch.Generator().manual_seed(0),
                                  strategy=dict(REFINE, refine_iterations=0))
     assert "refine" not in [s.stage for s in off.report.stages]
-
-
-def test_strategy_checks_the_refine_fields():
-    with pytest.raises(tg.checks.SettingError, match="refine_iterations"):
-        tgd.Strategy(refine_iterations=-1)
-    with pytest.raises(tg.checks.SettingError, match="refine_epsilon"):
-        tgd.Strategy(refine_epsilon=-0.01)
-    with pytest.raises(tg.checks.SettingError, match="refine_temperature"):
-        tgd.Strategy(refine_temperature=0.0)
-    assert tgd.Strategy(refine_epsilon=None).refine_epsilon is None
