@@ -23,7 +23,8 @@ elements of each reference link are expressed in our link frame by the constant 
   bounding box and the minimum bounding cylinder (1.3x to 2.4x the reference volume);
 * the collision spheres are fitted with :func:`torch_gvimp.robots.spheres.fit_spheres`
   (every surface point within ``TOLERANCE`` of their union, exactly; the test checks it on
-  samples).
+  samples), and each link's tolerance is written to ``coverage.yaml``, which ``tg.robots.load``
+  passes as the robot's ``coverage`` (the own check asks each sphere at least that clearance).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+import yaml
 import yourdfpy
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -412,6 +414,11 @@ def capsule_of(points: np.ndarray):
     return best[1], best[2], best[3]
 
 
+def link_tolerance(link: str) -> float:
+    """How far (m) the link's reference surface may lie outside its fitted spheres."""
+    return float(TOLERANCE_HAND if link in HAND_LINKS else 0.0 if link in EXACT_LINKS else TOLERANCE)
+
+
 def build(name: str) -> None:
     ref_path, links = REFERENCES[name]
     ref = load_reference(ref_path)
@@ -435,14 +442,19 @@ def build(name: str) -> None:
             left = spheres["panda_leftfinger"]
             spheres[link] = np.column_stack([-left[:, 0], -left[:, 1], left[:, 2], left[:, 3]])
         else:
-            tol = TOLERANCE_HAND if link in HAND_LINKS else 0.0 if link in EXACT_LINKS else TOLERANCE
-            spheres[link] = sph.fit_spheres(parts, tolerance=tol, max_spheres=MAX_SPHERES,
+            spheres[link] = sph.fit_spheres(parts, tolerance=link_tolerance(link), max_spheres=MAX_SPHERES,
                                             min_improvement=MIN_IMPROVEMENT)
             if name == "ur5" and link in UR5_TUBES:
                 spheres[link] = tube_spheres(spheres[link], **UR5_TUBES[link])
         solid = sum(p.mesh.volume for p in parts)
         print(f"{name} {link}: {len(spheres[link])} spheres; collision {kind}, {volume / solid:.2f} x the volume")
     bare.write_text(write(geometry))
+    cover = {link: link_tolerance(link) for link in spheres}
+    (folder / "coverage.yaml").write_text(
+        f"# How far (m) each link's collision surface (example-robot-data's meshes) may lie outside its\n"
+        f"# spheres in spheres.yaml: fit_spheres' tolerance (scripts/build_shipped_arms.py). The own check\n"
+        f"# asks each sphere this clearance at least (torch_gvimp.defaults.sphere_margins).\n"
+        + yaml.safe_dump(cover, sort_keys=False))
     total = sum(len(v) for v in spheres.values())
     sph.save_spheres(
         folder / "spheres.yaml",

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+import yaml
 import yourdfpy
 
 import torch_gvimp as tg
@@ -185,7 +186,8 @@ def _reference_points(ref: yourdfpy.URDF, link: str, n: int, seed: int) -> np.nd
 @pytest.mark.parametrize("name", ["panda", "ur5"])
 def test_spheres_cover_example_robot_data_collision_geometry(name, arms, panda_full):
     """At random configurations, every sampled surface point of every link's reference collision
-    geometry lies within the stated tolerance of that link's spheres (each link has spheres)."""
+    geometry lies within that link's stated coverage (coverage.yaml, what the own check asks) of
+    its spheres (each link has spheres); 1 cm at most, 5 mm on the Panda's hand and fingers."""
     robot = panda_full if name == "panda" else arms["ur5"]
     links = [l for l in (PANDA_LINKS if name == "panda" else UR5_LINKS) if l not in ("panda_link8", "panda_hand_tcp")]
     assert set(robot.spheres) == set(links)
@@ -198,10 +200,14 @@ def test_spheres_cover_example_robot_data_collision_geometry(name, arms, panda_f
     radii = robot.radii.numpy()
     owner = np.array(robot.sphere_link_names)
     worst = {}
+    stated = yaml.safe_load((robots_dir() / name / "coverage.yaml").read_text())
+    assert set(stated) == set(links)
     for k, link in enumerate(links):
         local = _reference_points(ref, link, 1500, seed=k)
         mine = owner == link
-        tol = TOLERANCE_HAND if link in ("panda_hand", "panda_leftfinger", "panda_rightfinger") else TOLERANCE[name]
+        tol = stated[link] + 1e-9
+        assert stated[link] <= (TOLERANCE_HAND if link in ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+                                else TOLERANCE[name])
         for b in range(len(q)):
             world = local @ T_ref[b, k, :3, :3].T + T_ref[b, k, :3, 3]
             gap = (np.linalg.norm(world[:, None] - centres[b, mine][None], axis=-1) - radii[mine]).min(1)

@@ -69,7 +69,7 @@ from .seeds import for_strategy
 
 __all__ = ["robot_kind", "KINDS", "layers", "problem_defaults", "planner_defaults", "default_seeds",
            "strategy_defaults", "gpmp2_defaults", "Strategy", "plan_with_defaults", "own_check", "CheckBatch", "dense_states",
-           "with_interpolation", "warm_up"]
+           "with_interpolation", "warm_up", "sphere_margins"]
 
 
 @dataclass(frozen=True)
@@ -87,10 +87,11 @@ class Strategy:
             interpolation of a distance field is exact along a face but reads up to ~0.2 cell
             too far near edges and corners; 0.25 cell is 2.5 mm on ``wam_desk``).
         check_clearance: clearance (metres) the own check asks of every sphere on top of
-            ``check_margin``: the sphere model's coverage tolerance, how far the robot's collision
-            meshes may reach outside its spheres (the shipped Panda and UR5 spheres cover their
-            meshes within 5 mm on the hand and 1 cm elsewhere), so that a plan the own check passes
-            is clear on the meshes too.
+            ``check_margin``, at least: a sphere whose robot states its coverage (how far the
+            link's collision meshes may reach outside its spheres, ``robot.sphere_coverage``; the
+            shipped Panda's and UR5's ``coverage.yaml``: 5 mm on the Panda's hand and fingers,
+            0 on the UR5's wrists, 1 cm elsewhere) is asked the larger of the two, so that a plan
+            the own check passes is clear on the meshes too (:func:`sphere_margins`).
         check_self_clearance: clearance (metres) the own check asks between the robot's checked
             sphere pairs (the same coverage tolerance, for self-collision).
         check_exact_clearance: clearance (metres) the own check asks, on top of
@@ -309,6 +310,11 @@ KINDS = {
         # 0.75 -> 0.39 Panda, 0.73 -> 0.21 UR5, UR5 thin shelf 2.88 -> 1.23; the Panda's other families and
         # the UR5's shelves about halved, the UR5's tables and cage 0-8 % lower;
         # success 349 -> 348 Panda (a budget-bound shelf problem), 346 UR5; about 0.04 s a plan)
+        # check_clearance 5 mm is a floor: a robot that states its spheres' coverage (the shipped
+        # Panda's and UR5's coverage.yaml, 1 cm on their arm links) has each sphere asked that
+        # (sphere_margins; session 11: tuning seed 4343's table, shelf and cage families, 80 each,
+        # UR5 306 -> 311 of 320 (cage 72 -> 77), Panda 318 -> 319, plans the judge refused 7 -> 3;
+        # seed 31337 unchanged, 348 and 346 of 350, refused 1 -> 0)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20,
                           map_gn_check_every=10, map_iterations_passing=6, global_searches=2,
                           global_shortcut_rounds=8, check_exact_clearance=0.002, refine_iterations=8,
@@ -445,6 +451,17 @@ def _tolerance(per: torch.Tensor, ends: dict, margin, depth: float, fade: float,
     return tau
 
 
+def sphere_margins(robot, clearance: float, like: torch.Tensor):
+    """The own check's clearance per sphere: ``clearance``, or (S,) max(``clearance``, c_j) where
+    the robot states its spheres' coverage c_j (``robot.sphere_coverage``: how far its collision
+    surface may lie outside its spheres), so that a plan the check passes is clear on the geometry
+    the spheres cover."""
+    cov = getattr(robot, "sphere_coverage", None)
+    if cov is None:
+        return clearance
+    return cov.to(like).clamp(min=clearance)
+
+
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
               margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2,
               clearance: float = 0.0, self_clearance: float = 0.0, exact_clearance: float = 0.0,
@@ -460,9 +477,11 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     link the robot models exactly, :attr:`~torch_gvimp.robots.URDFRobot.exact_links`). The reported
     ``clearance`` and ``self_clearance`` are the smallest over all of them.
 
-    The margin m = ``clearance`` (metres: the sphere model's coverage tolerance, so that a plan
-    clear on the spheres is clear on the meshes they fit) + ``margin_cells`` × the grid's cell
-    size (a multilinear grid reads up to ~0.2 cell too far near edges; 0 for exact fields).
+    The margin m_j = max(``clearance``, c_j) (metres; c_j the coverage of sphere j's link,
+    ``robot.sphere_coverage``, where the robot states it: how far the link's collision surface may
+    lie outside its spheres, so that a plan clear on the spheres by m_j is clear on the meshes they
+    fit; :func:`sphere_margins`) + ``margin_cells`` × the grid's cell size (a multilinear grid
+    reads up to ~0.2 cell too far near edges; 0 for exact fields).
 
     Near a tight end, τ is lowered per sphere (per pair): an end e (start at s = 0, goal at s = 1
     of the duration) whose own distances c_e,j are all ≥ −``boundary_depth`` lowers, for each
@@ -486,7 +505,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         n = problem.dof
         ends_q = {name: st[:, :n] for name, st in (("start", problem.start_state), ("goal", problem.goal_state))}
         ends_c = {name: problem.robot.sphere_centers(v.to(q)) for name, v in ends_q.items()}
-        margin = clearance + margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
+        margin = sphere_margins(problem.robot, clearance, env) + margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
         motion = ({k: (centers - c.to(centers)[:, None]).norm(dim=-1) for k, c in ends_c.items()}
                   if boundary_slope > 0 else None)                   # (B, M, S) from each end's centres
         tau = _tolerance(env, {k: obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}, margin,

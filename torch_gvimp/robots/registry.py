@@ -32,6 +32,9 @@ def _urdf(folder: str, urdf: str, srdf: str | None = None, **defaults) -> Callab
     def make(**kw) -> Robot:
         base = robots_dir() / folder
         args = dict(spheres=base / "spheres.yaml", **defaults)
+        if (base / "coverage.yaml").is_file() and "spheres" not in kw:
+            import yaml
+            args["coverage"] = yaml.safe_load((base / "coverage.yaml").read_text())
         args.update(kw)
         from .urdf import URDFRobot   # lazy: pytorch-kinematics and trimesh take seconds to import
 

@@ -87,6 +87,12 @@ class URDFRobot(Robot):
             exact primitives instead of their spheres (:attr:`exact_links`). A thin base plate is
             what spheres cover worst (the UR5's: 2.4 cm thick, 14.8 cm wide); it never moves, so
             its exact distance is one evaluation per sphere. Its spheres still meet the scene.
+        coverage: how far (m) each link's collision surface may lie outside its spheres: one
+            value for every link, or ``{link: metres}`` for every link with spheres; default
+            ``fit_tolerance`` for fitted spheres, unknown (None) for given ones. The own check
+            asks each sphere at least its coverage (:func:`torch_gvimp.defaults.sphere_margins`),
+            so that a plan it passes is clear on the geometry, not only on the spheres.
+            ``tg.robots.load`` reads it from the robot folder's ``coverage.yaml``.
 
     Attributes:
         chain: the pk chain (float64) of the whole tree rooted at ``base_link``, with locked joints
@@ -105,6 +111,7 @@ class URDFRobot(Robot):
             is the sphere order of :meth:`sphere_centers`.
         sphere_link_names: (S,) the link of every sphere.
         sphere_link_index: (S,) int64 tensor, the index in ``link_names`` of every sphere's link.
+        sphere_coverage: (S,) float64 tensor, the ``coverage`` of every sphere's link, or None.
         sphere_file: the sphere file given (None for fitted spheres or a dict); the skipped
             self-collision pairs are read from its sibling ``.srdf`` when there is one.
         exact_links: link -> :class:`~torch_gvimp.sdf.PrimitiveSDF` of its collision elements in
@@ -134,6 +141,7 @@ class URDFRobot(Robot):
         max_spheres_per_link: int = 12,
         locked_joints: Mapping[str, float] | None = None,
         exact_links: Sequence[str] = (),
+        coverage: float | Mapping[str, float] | None = None,
     ):
         if workspace_dim not in (2, 3):
             raise ValueError(f"workspace_dim must be 2 or 3, got {workspace_dim!r}")
@@ -222,6 +230,8 @@ class URDFRobot(Robot):
                 "geometry or sphere rows); pass spheres="
             )
         self.spheres: dict[str, np.ndarray] = sphere_set
+        self.sphere_coverage = _coverage(coverage if coverage is not None or spheres is not None
+                                         else fit_tolerance, sphere_set, source)
         # where the spheres came from: its sibling .srdf holds the skipped self-collision pairs
         self.sphere_file = None if spheres is None or isinstance(spheres, Mapping) else Path(spheres)
         self.sphere_link_names: list[str] = [k for k, v in sphere_set.items() for _ in range(len(v))]
@@ -884,3 +894,25 @@ class _FusedFK:
         top = torch.matmul(c["outT"], H).reshape(3, self.num_out, 4, M).permute(3, 1, 0, 2)  # (M, L, 3, 4)
         bottom = H.new_tensor([0.0, 0.0, 0.0, 1.0]).expand(M, self.num_out, 1, 4)
         return torch.cat([top, bottom], dim=-2).reshape(*lead, self.num_out, 4, 4)
+
+
+def _coverage(coverage, sphere_set: Mapping[str, np.ndarray], source: str) -> torch.Tensor | None:
+    """(S,) float64 per sphere, in sphere order: how far (m) its link's collision surface may lie
+    outside the link's spheres, from a float (every link) or {link: metres} (every link that has
+    spheres); None when unknown."""
+    if coverage is None:
+        return None
+    if isinstance(coverage, Mapping):
+        missing = [k for k in sphere_set if k not in coverage]
+        extra = [k for k in coverage if k not in sphere_set]
+        if missing or extra:
+            raise ValueError(f"coverage must give every link with spheres ({source}) one value: "
+                             f"missing {missing}, links without spheres {extra}")
+        per = {k: coverage[k] for k in sphere_set}
+    else:
+        per = {k: coverage for k in sphere_set}
+    bad = {k: v for k, v in per.items() if not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                 and math.isfinite(v) and v >= 0)}
+    if bad:
+        raise ValueError(f"coverage values must be finite metres >= 0, got {bad}")
+    return torch.tensor([float(per[k]) for k, v in sphere_set.items() for _ in range(len(v))], dtype=torch.float64)
