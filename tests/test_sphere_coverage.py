@@ -77,7 +77,7 @@ def test_fitted_spheres_state_their_fit_tolerance_and_given_ones_none(tmp_path):
 
 
 @pytest.mark.parametrize("coverage,words", [
-    ({"link1": 0.01}, ["missing ['link2']"]),
+    ({"link1": 0.01}, ["missing ['link2']", "e.g. coverage: 0.01", "['link1', 'link2']"]),
     ({"link1": 0.01, "link2": 0.01, "link3": 0.0}, ["links without spheres ['link3']"]),
     (-0.001, ["finite metres >= 0"]),
     ({"link1": math.nan, "link2": 0.0}, ["finite metres >= 0", "link1"]),
@@ -103,3 +103,14 @@ def test_shipped_arms_state_the_coverage_of_their_file(name):
         warnings.simplefilter("ignore")
         other = tg.robots.load(name, spheres={k: v for k, v in robot.spheres.items()})
     assert other.sphere_coverage is None
+
+
+def test_a_problem_files_urdf_robot_takes_its_coverage_and_names_a_bad_one():
+    from torch_gvimp.config.robots import build_robot
+    spec = {"urdf": str(PLANAR / "planar_2link.urdf"), "spheres": str(PLANAR / "spheres.yaml"), "workspace_dim": 2}
+    robot = build_robot(dict(spec, coverage={"link1": 0.01, "link2": 0.02}))
+    assert sorted(robot.sphere_coverage.unique().tolist()) == [0.01, 0.02]
+    assert build_robot(dict(spec)).sphere_coverage is None
+    with pytest.raises(ValueError) as err:
+        build_robot(dict(spec, coverage={"link2": 0.02}))
+    assert str(err.value).startswith("robot: coverage must give every link") and "missing ['link1']" in str(err.value)

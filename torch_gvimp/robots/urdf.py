@@ -906,13 +906,16 @@ def _coverage(coverage, sphere_set: Mapping[str, np.ndarray], source: str) -> to
         missing = [k for k in sphere_set if k not in coverage]
         extra = [k for k in coverage if k not in sphere_set]
         if missing or extra:
-            raise ValueError(f"coverage must give every link with spheres ({source}) one value: "
-                             f"missing {missing}, links without spheres {extra}")
+            what = "; ".join(x for x in (f"missing {missing}" if missing else "",
+                                         f"links without spheres {extra}" if extra else "") if x)
+            raise ValueError(f"coverage must give every link with spheres ({source}) one value ({what}); "
+                             f"write one number for all links, e.g. coverage: 0.01, or {{link: metres}} "
+                             f"for each of {list(sphere_set)}")
         per = {k: coverage[k] for k in sphere_set}
     else:
         per = {k: coverage for k in sphere_set}
     bad = {k: v for k, v in per.items() if not (isinstance(v, (int, float)) and not isinstance(v, bool)
                                                  and math.isfinite(v) and v >= 0)}
     if bad:
-        raise ValueError(f"coverage values must be finite metres >= 0, got {bad}")
+        raise ValueError(f"coverage values must be finite metres >= 0, got {bad}; e.g. coverage: 0.01")
     return torch.tensor([float(per[k]) for k, v in sphere_set.items() for _ in range(len(v))], dtype=torch.float64)
