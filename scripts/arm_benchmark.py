@@ -52,7 +52,8 @@ arc length (:func:`~torch_gvimp.judge.spline_through_waypoints`) — the smoothe
 that path, so the comparison favours OMPL if anything. Both are exact integrals of piecewise cubics.
 
 Output: ``<out>/results.json`` (settings, every problem's record per method, with the plan judged:
-GVI-MP/GPMP2 ``mean`` (N, 2n) and ``dt``, OMPL ``path`` (waypoints)) and
+GVI-MP/GPMP2 ``mean`` (N, 2n) and ``dt``, OMPL ``path`` (waypoints); GVI-MP's ``stages``, one
+``[name, seconds, iterations, passed]`` per stage of ``plan_with_defaults`` that ran) and
 ``<out>/table.md`` (per robot, family and method: success env / env+self, OMPL's at 1 s and 5 s,
 median and p90 time, median path length and smoothness over the successful plans), and
 ``<out>/records.jsonl`` (one record per line, written as the run goes, so an interrupted run keeps
@@ -273,6 +274,9 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
     out.update(time_s=wall, scene_s=t_scene, own_check=own, scene_model=model,
                sdf_cells=int(np.prod(sdf.shape)) if model == "grid" else 0, dt=float(problem.dt),
                mean=mean.tolist())
+    rep = getattr(res, "report", None)
+    if method == "gvi" and rep is not None:     # which stages ran, their seconds and how many passed
+        out["stages"] = [[s.stage, round(float(s.seconds), 4), int(s.iterations), int(s.passed)] for s in rep.stages]
     return out
 
 

@@ -36,6 +36,10 @@ class _Stop(Exception):
     pass
 
 
+#: plan_with_defaults with round 0's GVI plan as its first solve, for every robot kind
+ROUND_0_FIRST = dict(map_before_plan=False)
+
+
 def _planner_used(monkeypatch, fn):
     """The GVIPlanner that fn() starts solving with, and the time limit plan_with_defaults gave
     that stage (what is left of its time budget) put back to the planner's own (None)."""
@@ -71,7 +75,10 @@ def test_cli_problem_file_and_plan_with_defaults_agree_on_every_shipped_scene(na
     direct = tg.Problem(robot, scene.sdf, torch.tensor(start, dtype=torch.float64),
                         torch.tensor(goal, dtype=torch.float64), warn_collisions=False, **want_problem)
     assert _problem_kwargs(direct) == _problem_kwargs(via_file.problem)
-    used = _planner_used(monkeypatch, lambda: defaults.plan_with_defaults(direct, seeds=1, scene=scene))
+    # round 0's plan first (3-D arms run the MAP stage before it by default, whose GVI steps run
+    # at the MAP temperature): its planner is the one the CLI and the file build
+    used = _planner_used(monkeypatch, lambda: defaults.plan_with_defaults(direct, seeds=1, scene=scene,
+                                                                          strategy=ROUND_0_FIRST))
     assert used == via_file.planner
 
 
@@ -96,7 +103,8 @@ def test_cli_problem_file_and_plan_with_defaults_agree_on_every_shipped_robot(ro
         assert setup.spec["problem"] == defaults.problem_defaults(robot)
         assert setup.planner == tg.GVIPlanner(**defaults.planner_defaults(robot))
     assert _problem_kwargs(via_cli.problem) == _problem_kwargs(via_file.problem)
-    used = _planner_used(monkeypatch, lambda: defaults.plan_with_defaults(via_file.problem, seeds=1))
+    used = _planner_used(monkeypatch, lambda: defaults.plan_with_defaults(via_file.problem, seeds=1,
+                                                                          strategy=ROUND_0_FIRST))
     assert used == via_file.planner
 
 

@@ -101,6 +101,12 @@ def test_fast_mode_runs_end_to_end(tmp_path):
         if r.get("env_self"):
             assert r["env"] and r["smoothness"] > 0 and r["path_length"] > 0
             assert r["ends_ok"] and r["end_error"] <= ab.ENDS_TOL      # it starts at the start, ends at the goal
+    # GVI-MP's record says which stages ran: the 3-D arms' MAP stage first, within the time it took
+    stages = recs["gvi"]["stages"]
+    assert stages and stages[0][0] == "map rescue", stages
+    assert all(len(s) == 4 and s[1] >= 0 and s[3] >= 0 for s in stages)
+    assert sum(s[1] for s in stages) <= recs["gvi"]["time_s"]
+    assert "stages" not in recs["gpmp2"] and "stages" not in recs["ompl"]
     # OMPL validates its motions with the judge: a path it hands out passes the judge
     if recs["ompl"]["solved"]:
         assert recs["ompl"]["env_self"], recs["ompl"]

@@ -320,6 +320,39 @@ def test_map_first_runs_the_map_stage_right_after_round_0(maze):  # noqa: F811
     assert late_names[:2] == ["plan 0", "polish 0"] and late_names[2].startswith("global"), late_names
 
 
+def test_map_before_plan_runs_the_map_stage_first_from_round_0s_seeds(maze, monkeypatch):  # noqa: F811
+    """With ``map_before_plan`` the MAP-initialised stage runs first, from the very means round 0
+    would start from; round 0's plan runs only when that stage has no passing mean."""
+    from torch_gvimp.gpmp2 import GPMP2
+    starts = []
+    solve = GPMP2.solve
+
+    def record(self, problem, init_mean=None, **k):
+        starts.append(init_mean.clone())
+        return solve(self, problem, init_mean=init_mean, **k)
+    monkeypatch.setattr(GPMP2, "solve", record)
+    easy = wall_problem(1.5)
+    r = tgd.plan_with_defaults(easy, generator=torch.Generator().manual_seed(0),
+                               strategy=dict(time_budget=0, map_before_plan=True))
+    names = [s.stage for s in r.report.stages]
+    assert names[0] == "map rescue" and r.report.passed, names
+    assert not any(n.startswith("plan") for n in names), names
+    seeds = tgd.for_strategy(easy, tgd.default_seeds(easy.robot), torch.Generator().manual_seed(0),
+                             tgd.strategy_defaults(easy.robot))
+    torch.testing.assert_close(starts[0], seeds)
+    # a MAP stage too short to get through the maze: round 0 follows it from the same seeds
+    starts.clear()
+    weak = dict(time_budget=0, map_before_plan=True, map_gn_iterations=1, map_gn_check_every=0, map_iterations=0)
+    r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=weak)
+    names = [s.stage for s in r.report.stages]
+    assert names[0] == "map rescue" and r.report.stages[0].passed == 0, names
+    assert "plan 0" in names and sum(n == "map rescue" for n in names) == 1, names
+    plain = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
+                                   strategy=dict(time_budget=0, map_before_plan=False, restarts=0))
+    k = names.index("plan 0")
+    assert r.report.stages[k].passed == plain.report.stages[0].passed
+
+
 def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gvi_leaves_it(monkeypatch):
     """The MAP is GPMP2 with the robot kind's defaults (its prior_scale) and at most
     ``map_gn_iterations`` iterations; when the GVI steps from it fail the own check and the MAP

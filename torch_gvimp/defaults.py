@@ -35,8 +35,9 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    graph by Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2` with the kind's
    :func:`gpmp2_defaults`) from round 0's seeds, then GVI steps from μ = MAP, Λ = its
    Gauss–Newton Hessian / T; if those leave the MAP and fail, the MAP means themselves are
-   own-checked as the stage's candidates. With ``map_first`` (the 3-D arms' default) this stage
-   takes the place of round 0's polish (step 3), before the global round;
+   own-checked as the stage's candidates. With ``map_first`` this stage takes the place of round
+   0's polish (step 3), before the global round; with ``map_before_plan`` (the 3-D arms' default)
+   it runs first of all, from round 0's seeds, and steps 1–4 follow only when it fails;
 6. the plan handed out (``result.report.best_index``, a :class:`~torch_gvimp.result.PlanReport`) is the lowest total objective V among the
    seeds that pass the own check (the paper's risk measure, restricted to plans the planner itself
    finds collision free), else the lowest V of the last stage, reported as failed;
@@ -114,6 +115,8 @@ class Strategy:
             candidates ("map path").
         map_first: run that stage in place of round 0's polish, right after round 0's plan and
             before the global round and the restarts, instead of after them all.
+        map_before_plan: run that stage first, from round 0's initial means, before round 0's
+            plan; round 0 (and every later stage) runs only when the stage has no passing mean.
         map_gn_iterations: most Levenberg–Marquardt iterations of that stage's MAP (None: the
             GPMP2 defaults').
         map_gn_check_every: own-check the MAP means after every this many Levenberg–Marquardt
@@ -179,6 +182,7 @@ class Strategy:
     restarts: int = 3
     map_rescue: bool = True
     map_first: bool = False
+    map_before_plan: bool = False
     map_gn_iterations: int | None = None
     map_gn_check_every: int = 0
     map_temperature: float = 1.0
@@ -220,6 +224,7 @@ class Strategy:
         c.integer("restarts", self.restarts, 0, 1000, "further rounds of fresh seeds while none passes (0: none)", 3)
         c.choice("map_rescue", self.map_rescue, (True, False), "true or false")
         c.choice("map_first", self.map_first, (True, False), "true or false")
+        c.choice("map_before_plan", self.map_before_plan, (True, False), "true or false")
         if self.map_gn_iterations is not None:
             c.integer("map_gn_iterations", self.map_gn_iterations, 1, c.MAX_ITERATIONS,
                       "Levenberg–Marquardt iterations of the MAP stage (null: GPMP2's)", 20)
@@ -315,7 +320,14 @@ KINDS = {
         # (sphere_margins; session 11: tuning seed 4343's table, shelf and cage families, 80 each,
         # UR5 306 -> 311 of 320 (cage 72 -> 77), Panda 318 -> 319, plans the judge refused 7 -> 3;
         # seed 31337 unchanged, 348 and 346 of 350, refused 1 -> 0)
-        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_gn_iterations=20,
+        # map_before_plan: the MAP stage runs first, and round 0's GVI plan only when it fails: round 0
+        # failed on most table and cage problems of the Panda, and the MAP starts from round 0's seeds,
+        # not from its result, so round 0 was time lost there (session 12: tuning seed 4343, 80 problems
+        # each of table_pick, table_under_pick, bookshelf_thin and cage; the same successes, Panda 317
+        # and UR5 310 of 320; median / p90 Panda 0.61 / 0.74 -> 0.47 / 0.68 s, cage 0.68 -> 0.48 s;
+        # UR5 0.37 / 0.79 -> 0.44 / 0.74 s, where round 0 passed more often; smoothness unchanged)
+        strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_before_plan=True,
+                          map_gn_iterations=20,
                           map_gn_check_every=10, map_iterations_passing=6, global_searches=2,
                           global_shortcut_rounds=8, check_exact_clearance=0.002, refine_iterations=8,
                           refine_epsilon=0.03, refine_temperature=1.0),
@@ -583,7 +595,8 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     round 0, without polish, when the start or the goal itself is deeper than the strategy's
     ``boundary_depth`` into the scene or into itself, :meth:`~torch_gvimp.Problem.boundary_clearance`
     and :meth:`~torch_gvimp.Problem.boundary_self_clearance`: then no plan can pass; each stage
-    gets ``time_limit`` = what is left of ``time_budget``):
+    gets ``time_limit`` = what is left of ``time_budget``; with ``map_before_plan`` the MAP stage
+    runs before round 0, from round 0's seeds, and the rounds run only when it has no passing mean):
 
     1. plan K seeds in one batch (round 0: ``init_mean`` or :func:`torch_gvimp.seeds.for_strategy`, the straight line
        first; later rounds: K fresh seeds, the straight line left out) with ``planner``;
@@ -679,10 +692,16 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     ends_ok = boundary_clear or (st.boundary_depth > 0 and all(bool((c >= -st.boundary_depth).all()) for c in ends))
     rounds_allowed = st.restarts + 1 if ends_ok else 1
     map_done = False
+    round0_init = for_strategy(problem, K, generator, st) if init_mean is None else init_mean
+    if st.map_before_plan and st.map_rescue and ends_ok:
+        map_done = True
+        rounds.append(_map_rescue(run, problem, planner, st, round0_init, time_left()))
+        if bool(rounds[-1][1].passed.any()) or time_left() <= 0:
+            rounds_allowed = 0
     for rnd in range(rounds_allowed):
         if rnd > 0 and time_left() <= 0:
             break
-        if rnd == 1 and st.map_rescue and st.map_first:
+        if rnd == 1 and st.map_rescue and st.map_first and not map_done:
             map_done = True
             rounds.append(_map_rescue(run, problem, planner, st, round0_init, time_left()))
             if bool(rounds[-1][1].passed.any()) or time_left() <= 0:
@@ -694,8 +713,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
                 if bool(found[1].passed.any()) or time_left() <= 0:
                     break
         if rnd == 0:
-            x0 = for_strategy(problem, K, generator, st) if init_mean is None else init_mean
-            round0_init = x0
+            x0 = round0_init
         else:
             x0 = for_strategy(problem, K + 1, generator, st)[1:]
         res, check = run(f"plan {rnd}", planner, problem, x0)
