@@ -342,11 +342,20 @@ def test_map_before_plan_runs_the_map_stage_first_from_round_0s_seeds(maze, monk
     torch.testing.assert_close(starts[0], seeds)
     # a MAP stage too short to get through the maze: round 0 follows it from the same seeds
     starts.clear()
+    gvi_starts = []
+    gvi_solve = tg.GVIPlanner.solve
+
+    def record_gvi(self, problem, init_mean=None, **k):
+        gvi_starts.append(init_mean.clone())
+        return gvi_solve(self, problem, init_mean=init_mean, **k)
+    monkeypatch.setattr(tg.GVIPlanner, "solve", record_gvi)
     weak = dict(time_budget=0, map_before_plan=True, map_gn_iterations=1, map_gn_check_every=0, map_iterations=0)
     r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=weak)
     names = [s.stage for s in r.report.stages]
     assert names[0] == "map rescue" and r.report.stages[0].passed == 0, names
     assert "plan 0" in names and sum(n == "map rescue" for n in names) == 1, names
+    assert any(torch.equal(m, starts[0]) for m in gvi_starts[1:])     # round 0 from the MAP's seeds
+    monkeypatch.setattr(tg.GVIPlanner, "solve", gvi_solve)
     plain = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
                                    strategy=dict(time_budget=0, map_before_plan=False, restarts=0))
     k = names.index("plan 0")
