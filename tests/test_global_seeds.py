@@ -206,6 +206,39 @@ def test_sphere_validity_checks_limits_and_self_collision():
         assert not bool(v((lim[1] + 0.1)[None].to(torch.float64))[0])
 
 
+def test_validity_holds_each_sphere_and_pair_to_its_own_value_at_a_tight_end():
+    """Near a tight goal each term is held to its own value there: the self-collision pair in
+    contact by 2 mm may not go deeper, even where the obstacle term (4 mm into the margin at the
+    goal) leaves it room; a move that keeps the pair and eases the obstacle term stays valid. (One
+    threshold from the end's smallest term let the pair sink to the obstacle term's depth: the
+    RRT seeds then came into self-contact deeper than the goal, which the own check refuses.)"""
+    robot = tg.robots.load("planar_2link")
+    th = 0.998
+    tip = torch.tensor([math.cos(th), math.sin(th)])
+    away = torch.tensor([math.sin(th), -math.cos(th)])           # where the tip goes as q0 falls
+    sdf = tg.SDFGrid.from_boxes([(tip + 0.13 * away).tolist()], [[0.05, 0.05]], origin=(-1.5, -1.5),
+                                shape=(301, 301), cell_size=0.01)
+    goal = torch.tensor([th, 0.0], dtype=torch.float64)
+    p = tg.Problem(robot, sdf, torch.tensor([-1.0, 0.0], dtype=torch.float64), goal)
+
+    class Pair:                                                  # a pair that closes as q0 grows
+        def clearance(self, q):
+            return 0.996 - q[..., 0]
+
+    p.self_collision_factor = Pair()
+    v = sphere_validity(p, 0.05, boundary_radius=0.05)
+    env_goal = float(v.end_terms[1, :-2].min())
+    assert -0.01 < env_goal < 0 and float(v.end_terms[1, -2]) == pytest.approx(-0.002)
+    q = torch.tensor([[0.999, 0.0], [0.998, 0.003]], dtype=torch.float64)
+    t = v.terms(q)
+    assert float(t[0, :-2].min()) > env_goal                     # the obstacle term eases ...
+    assert float(t[0, -2]) == pytest.approx(-0.003)              # ... but the pair is 1 mm deeper
+    assert float(t[0].min()) > float(v.end_clearance[1])         # one threshold would have let it pass
+    assert float(t[1, :-2].min()) > env_goal and float(t[1, -2]) == pytest.approx(-0.002)
+    assert v(q).tolist() == [False, True]
+    assert not bool(sphere_validity(p, 0.05)(q[1:])[0])          # without the neighbourhood: refused
+
+
 @pytest.fixture(scope="module")
 def wam_shelf():
     """A WAM-desk problem from the hand in one shelf cell (z between the boards at −0.11 and

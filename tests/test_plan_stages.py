@@ -362,6 +362,53 @@ def test_map_before_plan_runs_the_map_stage_first_from_round_0s_seeds(maze, monk
     assert r.report.stages[k].passed == plain.report.stages[0].passed
 
 
+def test_global_after_map_runs_the_global_round_right_after_a_failed_map_stage(maze):  # noqa: F811
+    """With ``global_after_map`` a MAP-first stage that fails is followed by the RRT-seeded round,
+    before round 0's plan, and that round runs once; without it round 0's plan comes first."""
+    weak = dict(time_budget=0, map_before_plan=True, map_gn_iterations=1, map_gn_check_every=0, map_iterations=0)
+    r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
+                               strategy=dict(weak, global_after_map=True))
+    names = [s.stage for s in r.report.stages]
+    assert names[0] == "map rescue" and r.report.stages[0].passed == 0, names
+    first_global = next(i for i, n in enumerate(names) if n.startswith("global"))
+    assert all(not n.startswith("plan") for n in names[:first_global]), names
+    assert names.count("global") == 1 and r.report.passed, names
+    assert r.report.best_index >= len(r.mean) - 2 * tgd.default_seeds(maze.robot)    # from the global round (or its refinement)
+    late = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=weak)
+    late_names = [s.stage for s in late.report.stages]
+    assert late_names.index("plan 0") < min(i for i, n in enumerate(late_names) if n.startswith("global")), late_names
+
+
+def test_global_path_before_polish_checks_the_found_paths_before_paying_for_the_polish(maze, monkeypatch):  # noqa: F811
+    """When GVI-MP from the RRT means leaves the found way (here forced: its means are replaced
+    by the straight line through the maze's walls), ``global_path_before_polish`` own-checks the
+    RRT means next and hands one out without the round's polish; without it the polish runs
+    first."""
+    solve = tg.GVIPlanner.solve
+    K = tgd.default_seeds(maze.robot)
+
+    def leave_the_way(self, problem, init_mean=None, init_precision=None, **k):
+        r = solve(self, problem, init_mean=init_mean, init_precision=init_precision, **k)
+        if self.init_precision == 2000.0 and self.iterations > 0:      # the global round's GVI solve
+            r.mean = problem.straight_line(r.mean.shape[0]).to(r.mean)
+        return r
+    monkeypatch.setattr(tg.GVIPlanner, "solve", leave_the_way)
+    base = dict(time_budget=0, map_rescue=False, polish_iterations=6, global_init_precision=2000.0, restarts=1)
+    first = tgd.plan_with_defaults(maze, seeds=K, generator=torch.Generator().manual_seed(0),
+                                   strategy=dict(base, global_path_before_polish=True))
+    names = [s.stage for s in first.report.stages]
+    g = names.index("global")
+    assert first.report.stages[g].passed == 0 and names[g + 1] == "global path", names
+    assert "polish global" not in names and first.report.passed, names
+    best = first.report.best_index
+    torch.testing.assert_close(first.mean[best, 0], maze.start_state[0])            # an RRT mean, not the line
+    assert float(maze.clearance(first.mean[best:best + 1])) > 0
+    late = tgd.plan_with_defaults(maze, seeds=K, generator=torch.Generator().manual_seed(0), strategy=base)
+    late_names = [s.stage for s in late.report.stages]
+    g = late_names.index("global")
+    assert late_names[g + 1] == "polish global", late_names
+
+
 def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gvi_leaves_it(monkeypatch):
     """The MAP is GPMP2 with the robot kind's defaults (its prior_scale) and at most
     ``map_gn_iterations`` iterations; when the GVI steps from it fail the own check and the MAP

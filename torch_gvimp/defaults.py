@@ -117,6 +117,8 @@ class Strategy:
             before the global round and the restarts, instead of after them all.
         map_before_plan: run that stage first, from round 0's initial means, before round 0's
             plan; round 0 (and every later stage) runs only when the stage has no passing mean.
+        global_after_map: with ``map_before_plan``, when that stage has no passing mean, run the
+            global round (``global_seeds``) next, before round 0's plan, instead of after round 0.
         map_gn_iterations: most Levenberg–Marquardt iterations of that stage's MAP (None: the
             GPMP2 defaults').
         map_gn_check_every: own-check the MAP means after every this many Levenberg–Marquardt
@@ -138,6 +140,9 @@ class Strategy:
             seeds are perturbations of the found ones.
         global_shortcut_rounds: rounds of random shortcuts of each found path
             (:func:`torch_gvimp.seeding.shortcut`).
+        global_path_before_polish: when GVI-MP from the RRT means has no passing mean, own-check
+            the RRT means themselves before the round's polish, and polish only when none of them
+            passes (else the polish first, and the RRT means last).
         global_init_precision: Λ₀ = global_init_precision·I of the round planned from the RRT
             means (a tight initial covariance keeps the first samples near the found way; the
             default 20 spreads them through the obstacles the path threads).
@@ -183,6 +188,7 @@ class Strategy:
     map_rescue: bool = True
     map_first: bool = False
     map_before_plan: bool = False
+    global_after_map: bool = False
     map_gn_iterations: int | None = None
     map_gn_check_every: int = 0
     map_temperature: float = 1.0
@@ -194,6 +200,7 @@ class Strategy:
     global_budget: float = 1.0
     global_searches: int | None = None
     global_shortcut_rounds: int = 20
+    global_path_before_polish: bool = False
     global_init_precision: float = 2000.0
     boundary_depth: float = 0.08
     boundary_fade: float = 0.2
@@ -326,7 +333,16 @@ KINDS = {
         # each of table_pick, table_under_pick, bookshelf_thin and cage; the same successes, Panda 317
         # and UR5 310 of 320; median / p90 Panda 0.61 / 0.74 -> 0.47 / 0.68 s, cage 0.68 -> 0.48 s;
         # UR5 0.37 / 0.79 -> 0.44 / 0.74 s, where round 0 passed more often; smoothness unchanged)
+        # global_after_map, global_path_before_polish: when the MAP stage fails, the RRT-seeded round
+        # next (round 0's GVI plan after a failed MAP stage passed on none of the 37 such problems of
+        # tuning seed 4343), and in that round the found paths own-checked before the polish (the
+        # polish passed on 3-4 of about 30 and cost about 0.45 s each time); with the RRT validity
+        # holding each sphere and pair to its own value at a tight end (session 13: tuning seed 4343's
+        # 640 problems of session 12, Panda 318 -> 317 and UR5 309 -> 313 of 320; per-family p90 above
+        # 2 s gone: Panda table_pick 2.00 -> 1.22 s, UR5 cage 2.21 -> 1.54 s, table_under_pick
+        # 2.10 -> 1.49 s; medians unchanged, 0.42 s)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_before_plan=True,
+                          global_after_map=True, global_path_before_polish=True,
                           map_gn_iterations=20,
                           map_gn_check_every=10, map_iterations_passing=6, global_searches=2,
                           global_shortcut_rounds=8, check_exact_clearance=0.002, refine_iterations=8,
@@ -691,7 +707,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     ends = list(problem.boundary_clearance().values()) + list(problem.boundary_self_clearance().values())
     ends_ok = boundary_clear or (st.boundary_depth > 0 and all(bool((c >= -st.boundary_depth).all()) for c in ends))
     rounds_allowed = st.restarts + 1 if ends_ok else 1
-    map_done = False
+    map_done = global_done = False
     round0_init = for_strategy(problem, K, generator, st) if init_mean is None else init_mean
     if st.map_before_plan and st.map_rescue and ends_ok:
         map_done = True
@@ -706,7 +722,10 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
             rounds.append(_map_rescue(run, problem, planner, st, round0_init, time_left()))
             if bool(rounds[-1][1].passed.any()) or time_left() <= 0:
                 break
-        if rnd == 1 and st.global_seeds:
+        global_now = st.global_seeds and not global_done and (
+            rnd == 1 or (rnd == 0 and map_done and st.global_after_map and rounds_allowed > 1))
+        if global_now:
+            global_done = True
             found = _global_round(run, polished, problem, planner, st, K, generator, time_left())
             if found is not None:
                 rounds.append(found)
@@ -789,7 +808,9 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     global_seed_means`, at most ``seconds``): GVI-MP from those means at Λ₀ =
     ``global_init_precision``·I, polished if none passes; if still none passes, the RRT means
     themselves (they are clear on the spheres with a margin) own-checked as the round's
-    candidates. Returns (result, check) or None when the search found no path."""
+    candidates. With ``global_path_before_polish`` the RRT means are own-checked before the
+    polish, which runs only when none of them passes. Returns (result, check) or None when the
+    search found no path."""
     from .seeding import global_seed_means
     budget = min(st.global_budget, seconds)
     if budget <= 0:
@@ -800,7 +821,16 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     if g is None:
         return None
     pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)
-    res, check = polished("global", *run("global", pl, problem, g))
+    res, check = run("global", pl, problem, g)
+    if not bool(check.passed.any()) and st.global_path_before_polish:
+        # GVI-MP left the way the search found: the found path, if the own check passes it,
+        # before the polish is paid for
+        raw, raw_check = run("global path", _replace(planner, planner.temperature_at(0), 0), problem, g)
+        if bool(raw_check.passed.any()):
+            return raw, raw_check
+        run.drop_last()
+        return polished("global", res, check)
+    res, check = polished("global", res, check)
     if bool(check.passed.any()):
         return res, check
     # GVI-MP left the way the search found: hand out the found path if the own check passes it

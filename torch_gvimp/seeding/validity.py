@@ -33,9 +33,13 @@ class SphereValidity:
     and q is valid when c(q) ≥ τ(q). τ = 0, except near a boundary configuration e (the start or
     the goal) that itself has −(margin + ``boundary_depth``) ≤ c(e) < 0 (a tight goal whose
     conservative spheres touch the scene by at most ``boundary_depth``, or one closer than the
-    margin): within ``boundary_radius`` of e (Euclidean, in joint space) τ = c(e) −
-    ``boundary_slack``, so a path may leave such an end but never get deeper into contact than
-    the end itself is (how MoveIt treats a start state in slight contact). An end deeper in
+    margin): within ``boundary_radius`` of e (Euclidean, in joint space) each term of c is held
+    to its own value at e instead: every sphere j with sdf − r_j − margin < 0 at e must keep
+    sdf(c_j(q)) − r_j − margin ≥ its value at e − ``boundary_slack``, and likewise every
+    self-collision pair (and the limits); every other sphere and pair keeps τ = 0. So a path may
+    leave such an end but no sphere or pair gets deeper into contact than it is at the end (how
+    MoveIt treats a start state in slight contact; the own check of
+    :func:`torch_gvimp.defaults.own_check` asks the same per sphere and pair). An end deeper in
     contact stays invalid.
 
     Args:
@@ -67,45 +71,55 @@ class SphereValidity:
         with torch.no_grad():
             ends = torch.cat([problem.start_state[:1, :n], problem.goal_state[:1, :n]])
             self.ends = ends
-            self.end_clearance = self.clearance(ends)                             # (2,)
+            self.end_terms = self.terms(ends)                                     # (2, S + P + 1)
+            self.end_clearance = self.end_terms.amin(-1)                          # (2,)
 
-    def clearance(self, q: torch.Tensor) -> torch.Tensor:
-        """c(q): q (K, n) → (K,) (see the class docstring); negative where q is invalid at τ = 0."""
+    def terms(self, q: torch.Tensor) -> torch.Tensor:
+        """The terms of c(q), one per sphere, per self-collision pair and for the limits:
+        q (K, n) → (K, S + P + 1) (the obstacle term of every sphere less ``margin``, every pair
+        less ``self_margin``, the joint room plus ``limit_tol``; +inf for a term the problem does
+        not have)."""
         with torch.no_grad():
             centers = self.robot.sphere_centers(q)                                # (K, S, d): one FK
             if hasattr(self.obstacle, "signed_distance_from_centers"):
                 env = self.obstacle.signed_distance_from_centers(centers)
             else:
                 env = self.obstacle.sdf(centers) - self.robot.sphere_radii(q)
-            c = env.amin(-1) - self.margin
+            parts = [env.reshape(q.shape[0], -1) - self.margin]
             sc = self.self_collision
             if sc is not None:
                 if hasattr(sc, "signed_distance_from_centers"):
-                    d = sc.signed_distance_from_centers(centers)
-                    own = d.amin(-1) if d.shape[-1] else torch.full_like(c, float("inf"))
+                    own = sc.signed_distance_from_centers(centers)
                 else:
                     own = sc.clearance(q)
-                c = torch.minimum(c, own - self.self_margin)
+                parts.append(own.reshape(q.shape[0], -1) - self.self_margin)
             if self.limits is not None:
                 lo, hi = (torch.as_tensor(t).to(q) for t in self.limits)
-                room = torch.minimum(q - lo, hi - q).amin(-1) + self.limit_tol
-                c = torch.minimum(c, room)
-        return c
+                parts.append((torch.minimum(q - lo, hi - q).amin(-1) + self.limit_tol)[:, None])
+            else:
+                parts.append(torch.full_like(q[:, :1], float("inf")))
+        return torch.cat(parts, -1)
+
+    def clearance(self, q: torch.Tensor) -> torch.Tensor:
+        """c(q): q (K, n) → (K,) (see the class docstring); negative where q is invalid at τ = 0."""
+        return self.terms(q).amin(-1)
 
     def threshold(self, q: torch.Tensor) -> torch.Tensor:
-        """τ(q): q (K, n) → (K,)."""
-        tau = q.new_zeros(q.shape[0])
+        """τ(q) per term of :meth:`terms`: q (K, n) → (K, S + P + 1)."""
+        tau = q.new_zeros(q.shape[0], self.end_terms.shape[-1])
         if self.boundary_radius > 0:
-            ends, ce = self.ends.to(q), self.end_clearance.to(q)
+            ends, te, ce = self.ends.to(q), self.end_terms.to(q), self.end_clearance.to(q)
             near = torch.cdist(q, ends) <= self.boundary_radius                  # (K, 2)
-            tolerated = (ce < 0) & (ce >= -(self.margin + self.boundary_depth))
-            relaxed = torch.where(near & tolerated, ce - self.boundary_slack, torch.zeros_like(ce))
-            tau = torch.minimum(tau, relaxed.amin(-1))
+            tolerated = (ce < 0) & (ce >= -(self.margin + self.boundary_depth))  # (2,)
+            for e in range(2):
+                if bool(tolerated[e]):
+                    relaxed = torch.clamp(te[e] - self.boundary_slack, max=0.0)  # (T,)
+                    tau = torch.where(near[:, e:e + 1], torch.minimum(tau, relaxed), tau)
         return tau
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        """(K,) bool: c(q) ≥ τ(q) for q (K, n)."""
-        return self.clearance(q) >= self.threshold(q)
+        """(K,) bool: every term of c(q) at or above its τ(q), for q (K, n)."""
+        return (self.terms(q) >= self.threshold(q)).all(-1)
 
 
 def sphere_validity(problem, margin: float = 0.0, **kwargs) -> SphereValidity:
