@@ -29,7 +29,8 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    RRT-Connect on the sphere model (:func:`torch_gvimp.seeding.global_seed_means`; at most
    ``global_searches`` searched, the rest perturbations of them), planned at a
    tight initial covariance and polished; if GVI-MP leaves the found way, the RRT means themselves
-   are own-checked as that round's candidates;
+   are own-checked as that round's candidates (with ``global_path_before_polish``, the 3-D
+   arms' default, before the polish, which then runs only when none of them passes);
    then, while none passes, up to ``restarts`` more rounds of K fresh seeds (steps 1–3);
 5. if still none passes (``map_rescue``): a Laplace-initialised stage: the MAP of the same factor
    graph by Levenberg–Marquardt (:class:`~torch_gvimp.GPMP2` with the kind's
@@ -37,7 +38,8 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    Gauss–Newton Hessian / T; if those leave the MAP and fail, the MAP means themselves are
    own-checked as the stage's candidates. With ``map_first`` this stage takes the place of round
    0's polish (step 3), before the global round; with ``map_before_plan`` (the 3-D arms' default)
-   it runs first of all, from round 0's seeds, and steps 1–4 follow only when it fails;
+   it runs first of all, from round 0's seeds, and steps 1–4 follow only when it fails, with
+   ``global_after_map`` (the 3-D arms' default too) the global round of step 4 first;
 6. the plan handed out (``result.report.best_index``, a :class:`~torch_gvimp.result.PlanReport`) is the lowest total objective V among the
    seeds that pass the own check (the paper's risk measure, restricted to plans the planner itself
    finds collision free), else the lowest V of the last stage, reported as failed;
