@@ -823,21 +823,16 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     if g is None:
         return None
     pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)
+    as_found = _replace(planner, planner.temperature_at(0), 0)     # the found paths, just checked
     res, check = run("global", pl, problem, g)
-    if not bool(check.passed.any()) and st.global_path_before_polish:
-        # GVI-MP left the way the search found: the found path, if the own check passes it,
-        # before the polish is paid for
-        raw, raw_check = run("global path", _replace(planner, planner.temperature_at(0), 0), problem, g)
-        if bool(raw_check.passed.any()):
-            return raw, raw_check
-        run.drop_last()
-        return polished("global", res, check)
-    res, check = polished("global", res, check)
-    if bool(check.passed.any()):
+    # GVI-MP left the way the search found: hand out the found path if the own check passes it,
+    # before the polish is paid for (global_path_before_polish) or after it
+    if st.global_path_before_polish and not bool(check.passed.any()):
+        res, check = _raw_or(run, *run("global path", as_found, problem, g), res, check)
+    res, check = polished("global", res, check)          # unchanged when one already passes
+    if bool(check.passed.any()) or st.global_path_before_polish:
         return res, check
-    # GVI-MP left the way the search found: hand out the found path if the own check passes it
-    raw, raw_check = run("global path", _replace(planner, planner.temperature_at(0), 0), problem, g)
-    return _raw_or(run, raw, raw_check, res, check)
+    return _raw_or(run, *run("global path", as_found, problem, g), res, check)
 
 
 def _refine(run, problem, planner, st, T_end, res, b):
