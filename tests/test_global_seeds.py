@@ -239,6 +239,52 @@ def test_validity_holds_each_sphere_and_pair_to_its_own_value_at_a_tight_end():
     assert not bool(sphere_validity(p, 0.05)(q[1:])[0])          # without the neighbourhood: refused
 
 
+def test_validity_asks_the_own_checks_margin_of_a_sphere_against_an_exact_link():
+    """The shipped UR5's base plate is an exact link: its rows (upper arm, forearm … against the
+    plate) get ``exact_margin`` on top of ``self_margin``, the sphere pairs do not. The own check
+    asks ``check_exact_clearance`` there; RRT paths found without it ran 0.2–1.8 mm from the plate
+    and the own check refused them all (the UR5's table_under_pick 15 and 19 of seed 20261220)."""
+    robot = tg.robots.load("ur5")
+    sdf = tg.SDFGrid.from_boxes([[3.0, 3.0, 3.0]], [[0.1, 0.1, 0.1]], origin=(-1.5, -1.5, -1.5), shape=(31, 31, 31),
+                                cell_size=0.1)
+    q = torch.tensor([[0.0, 1.81, -2.11, -1.86, -1.44, -0.61]], dtype=torch.float64)   # the tube beside the plate
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = tg.Problem(robot, sdf, torch.zeros(6, dtype=torch.float64), torch.full((6,), 0.3, dtype=torch.float64),
+                       **tgd.problem_defaults(robot))
+    f = p.self_collision_factor
+    P = f.pairs.shape[0]
+    d = f.signed_distance_from_centers(robot.sphere_centers(q))[0]
+    plate, pairs = float(d[P:].min()), d[:P]
+    assert plate > 0.002 and float(pairs.min()) > 0.002, (plate, float(pairs.min()))   # clear by a few mm
+    n_env = robot.num_spheres
+    loose, tight = (sphere_validity(p, exact_margin=plate + dm) for dm in (-0.001, 0.001))
+    t_loose, t_tight = loose.terms(q)[0], tight.terms(q)[0]
+    torch.testing.assert_close(t_loose[n_env:n_env + P], pairs)          # the pairs keep self_margin (0)
+    torch.testing.assert_close(t_tight[n_env:n_env + P], pairs)
+    torch.testing.assert_close(t_loose[n_env + P:-1], d[P:] - plate + 0.001)
+    assert loose(q).tolist() == [True] and tight(q).tolist() == [False]
+    both = sphere_validity(p, self_margin=0.001, exact_margin=plate - 0.0015)     # margins add on the plate rows
+    torch.testing.assert_close(both.terms(q)[0, n_env + P:-1], d[P:] - plate + 0.0005)
+
+
+def test_global_round_asks_the_own_checks_self_margins(maze, monkeypatch):
+    """The global round's RRT validity asks the strategy's self-collision margins, the own check's,
+    so that the paths it hands to GVI-MP (and, when GVI-MP fails, hands out) can pass it."""
+    import torch_gvimp.seeding as seeding
+    seen = {}
+    real = seeding.global_seed_means
+
+    def spy(*a, **k):
+        seen.update(k)
+        return real(*a, **k)
+    monkeypatch.setattr(seeding, "global_seed_means", spy)
+    tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
+                           strategy=dict(time_budget=0, map_rescue=False, restarts=1, check_self_clearance=0.004,
+                                         check_exact_clearance=0.002))
+    assert seen["self_margin"] == 0.004 and seen["exact_margin"] == 0.002
+
+
 @pytest.fixture(scope="module")
 def wam_shelf():
     """A WAM-desk problem from the hand in one shelf cell (z between the boards at −0.11 and

@@ -809,7 +809,8 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     """The round seeded by RRT-Connect on the sphere model (:func:`torch_gvimp.seeding.
     global_seed_means`, at most ``seconds``): GVI-MP from those means at Λ₀ =
     ``global_init_precision``·I, polished if none passes; if still none passes, the RRT means
-    themselves (they are clear on the spheres with a margin) own-checked as the round's
+    themselves (clear on the spheres with a margin; their self-collision pairs and exactly modelled
+    links keep the own check's margins) own-checked as the round's
     candidates. With ``global_path_before_polish`` the RRT means are own-checked before the
     polish, which runs only when none of them passes. Returns (result, check) or None when the
     search found no path."""
@@ -819,7 +820,8 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
         return None
     g = global_seed_means(problem, K, generator, budget, boundary_depth=st.boundary_depth,
                           searches=K if st.global_searches is None else st.global_searches,
-                          shortcut_rounds=st.global_shortcut_rounds)
+                          shortcut_rounds=st.global_shortcut_rounds, self_margin=st.check_self_clearance,
+                          exact_margin=st.check_exact_clearance)
     if g is None:
         return None
     pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)

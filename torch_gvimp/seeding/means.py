@@ -149,7 +149,9 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
             (share of samples drawn near the growing tree, default 0.5: on four WAM cage goals
             plain RRT-Connect found no way in within 15 s, with half the samples local it found
             two), ``boundary_depth`` (the deepest contact of a start or goal the validity
-            tolerates, :class:`~torch_gvimp.seeding.SphereValidity`'s default 0.02 m) and
+            tolerates, :class:`~torch_gvimp.seeding.SphereValidity`'s default 0.02 m),
+            ``self_margin`` and ``exact_margin`` (the clearance asked of every self-collision pair,
+            and on top of it of a sphere against a link the robot models exactly; default 0) and
             ``searches`` (most paths searched for, default k: the rest are perturbations of the
             found ones, as when the budget runs out).
 
@@ -164,7 +166,8 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
         raise ValueError(f"global_seed_means seeds one start/goal pair; this problem has {problem.batch_size}")
     t0 = time.perf_counter()
     st = seed_settings(problem)
-    names = ("batch", "max_nodes", "shortcut_rounds", "local", "boundary_depth", "searches")
+    names = ("batch", "max_nodes", "shortcut_rounds", "local", "boundary_depth", "searches", "self_margin",
+             "exact_margin")
     extra = {key: settings.pop(key) for key in names if key in settings}
     unknown = set(settings) - set(st)
     if unknown:
@@ -176,7 +179,7 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
     batch, max_nodes = extra.get("batch", 32), extra.get("max_nodes", 32768)
     n = problem.dof
     start, goal = problem.start_state[0, :n], problem.goal_state[0, :n]
-    depth = {} if "boundary_depth" not in extra else {"boundary_depth": extra["boundary_depth"]}
+    depth = {key: extra[key] for key in ("boundary_depth", "self_margin", "exact_margin") if key in extra}
     checks = [sphere_validity(problem, m, boundary_radius=st["boundary_radius"], **depth)
               for m in dict.fromkeys([st["margin"], st["fallback_margin"]])]
     checks = [v for v in checks if bool(v(torch.stack([start, goal])).all())]

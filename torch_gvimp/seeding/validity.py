@@ -27,7 +27,9 @@ class SphereValidity:
     With c_j(q) the sphere centres (one forward-kinematics call for all K configurations),
 
         c(q) = min( min_j sdf(c_j) − r_j − margin,
-                    min_pairs ‖c_i − c_j‖ − r_i − r_j − self_margin   (when the problem has self-collision),
+                    min_pairs ‖c_i − c_j‖ − r_i − r_j − self_margin   (when the problem has self-collision;
+                                                               − exact_margin more against a link
+                                                               the robot models exactly),
                     min_k min(q_k − lower_k, upper_k − q_k) + limit_tol  (when the robot has limits) ),
 
     and q is valid when c(q) ≥ τ(q). τ = 0, except near a boundary configuration e (the start or
@@ -47,6 +49,9 @@ class SphereValidity:
             states, and the factor :func:`self_collision_of` returns).
         margin: clearance asked of every sphere from the obstacles (≥ 0, metres).
         self_margin: clearance asked of every self-collision pair (≥ 0).
+        exact_margin: clearance asked, on top of ``self_margin``, between a sphere and a link the
+            robot models exactly (the self-collision factor's rows after its sphere pairs; ≥ 0):
+            the own check's ``check_exact_clearance``, so that a path valid here passes it.
         limit_tol: how far a joint may leave its limits (≥ 0).
         boundary_radius: the neighbourhood of an end in contact (0: none).
         boundary_slack: how much deeper than the end the neighbourhood may go.
@@ -54,14 +59,17 @@ class SphereValidity:
     """
 
     def __init__(self, problem, margin: float = 0.0, self_margin: float = 0.0, limit_tol: float = 0.0,
-                 boundary_radius: float = 0.0, boundary_slack: float = 1e-4, boundary_depth: float = 0.02):
-        for name, v in (("margin", margin), ("self_margin", self_margin), ("limit_tol", limit_tol),
+                 boundary_radius: float = 0.0, boundary_slack: float = 1e-4, boundary_depth: float = 0.02,
+                 exact_margin: float = 0.0):
+        for name, v in (("margin", margin), ("self_margin", self_margin), ("exact_margin", exact_margin),
+                        ("limit_tol", limit_tol),
                         ("boundary_radius", boundary_radius), ("boundary_slack", boundary_slack),
                         ("boundary_depth", boundary_depth)):
             if not (isinstance(v, (int, float)) and v >= 0):
                 raise ValueError(f"{name} must be a number >= 0, got {v!r}")
         self.problem = problem
         self.margin, self.self_margin, self.limit_tol = float(margin), float(self_margin), float(limit_tol)
+        self.exact_margin = float(exact_margin)
         self.boundary_radius, self.boundary_slack = float(boundary_radius), float(boundary_slack)
         self.boundary_depth = float(boundary_depth)
         self.robot, self.obstacle = problem.robot, problem.obstacle
@@ -92,7 +100,11 @@ class SphereValidity:
                     own = sc.signed_distance_from_centers(centers)
                 else:
                     own = sc.clearance(q)
-                parts.append(own.reshape(q.shape[0], -1) - self.self_margin)
+                own = own.reshape(q.shape[0], -1) - self.self_margin
+                pairs = getattr(sc, "pairs", None)
+                if self.exact_margin and pairs is not None and own.shape[-1] > pairs.shape[0]:
+                    own = torch.cat([own[:, :pairs.shape[0]], own[:, pairs.shape[0]:] - self.exact_margin], -1)
+                parts.append(own)
             if self.limits is not None:
                 lo, hi = (torch.as_tensor(t).to(q) for t in self.limits)
                 parts.append((torch.minimum(q - lo, hi - q).amin(-1) + self.limit_tol)[:, None])
