@@ -16,7 +16,9 @@ collision meshes and python-fcl, the SRDF's skipped pairs. A plan succeeds on "e
 judged state is clear of the scene and inside the joint limits, on "env+self" when in addition no
 checked pair of links touches. Both also ask that the plan start at the start and end at the goal:
 its first and last states within ``ENDS_TOL`` (0.01 rad, MoveIt's default allowed start
-tolerance of trajectory execution) of them, joint by joint (``end_error``).
+tolerance of trajectory execution) of them, joint by joint (``end_error``). "env+self, reported"
+asks in addition that the planner reported the plan as a success (GVI-MP, GPMP2: its own check
+passed, else ``torch-gvimp plan`` reports the plan as failed); OMPL's solved paths count as reported.
 
 Methods:
 
@@ -54,7 +56,7 @@ that path, so the comparison favours OMPL if anything. Both are exact integrals 
 Output: ``<out>/results.json`` (settings, every problem's record per method, with the plan judged:
 GVI-MP/GPMP2 ``mean`` (N, 2n) and ``dt``, OMPL ``path`` (waypoints); GVI-MP's ``stages``, one
 ``[name, seconds, iterations, passed]`` per stage of ``plan_with_defaults`` that ran) and
-``<out>/table.md`` (per robot, family and method: success env / env+self, OMPL's at 1 s and 5 s,
+``<out>/table.md`` (per robot, family and method: success env / env+self / env+self reported, OMPL's at 1 s and 5 s,
 median and p90 time, median path length and smoothness over the successful plans), and
 ``<out>/records.jsonl`` (one record per line, written as the run goes, so an interrupted run keeps
 what it measured). ``--tables-from RECORDS...`` writes one table from the records of runs made in
@@ -349,6 +351,9 @@ def summarise(records: list) -> dict:
     med = lambda xs: statistics.median(xs) if xs else float("nan")  # noqa: E731
     out = {"problems": len(records), "success_env": sum(bool(r.get("env")) for r in records) / max(len(records), 1),
            "success_env_self": len(ok) / max(len(records), 1),
+           # what a user can run: clear on the meshes and reported as a success by the planner
+           # (its own check passed; OMPL's records have no own check, their success is its own)
+           "success_reported": sum(bool(r.get("own_check", True)) for r in ok) / max(len(records), 1),
            "time_median_s": med([r["time_s"] for r in records]), "time_p90_s": _pct([r["time_s"] for r in records], 90),
            "path_length_median": med([r["path_length"] for r in ok]),
            "smoothness_median": med([r["smoothness"] for r in ok])}
@@ -381,13 +386,15 @@ def failure_line(records: list, method: str = "gvi") -> str:
     rs = [r for r in records if r["method"] == method]
     failed = [r["time_s"] for r in rs if not r.get("env_self")]
     wrong = sum(bool(r.get("own_check")) and not r.get("env_self") for r in rs)
+    unclaimed = sum(r.get("own_check") is False and bool(r.get("env_self")) for r in rs)
     ends = sum(r.get("ends_ok") is False for r in rs)
     errs = [r["end_error"] for r in rs if "end_error" in r]
     times = (f"; failure times (s): median {statistics.median(failed):.2f}, max {max(failed):.2f}" if failed else "")
     drift = (f"; ends off the start or goal by > {ENDS_TOL} rad: {ends} (end error median {statistics.median(errs):.1e}, "
              f"max {max(errs):.1e} rad)" if errs else "")
     return (f"{method}: {len(rs)} problems, {len(failed)} failed{times}; passed its own check but refused by "
-            f"the mesh judge: {wrong}{drift}")
+            f"the mesh judge: {wrong}; failed its own check but clear on the meshes (counted in env+self, not in "
+            f"reported): {unclaimed}{drift}")
 
 
 def tables_from(paths, out: Path | None = None, log=print) -> str:
@@ -411,14 +418,16 @@ def markdown(summary: dict, notes: dict) -> str:
         lines += [f"### {robot}", ""]
         if notes.get(robot):
             lines += [f"Planner robot unavailable: {notes[robot]}", ""]
-        lines += ["| family | method | problems | success env | success env+self | OMPL 1 s / 5 s | time median s | "
-                  "time p90 s | path length (rad) | smoothness ∫‖q̈‖² |", "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += ["| family | method | problems | success env | success env+self | env+self, reported | OMPL 1 s / 5 s | "
+                  "time median s | time p90 s | path length (rad) | smoothness ∫‖q̈‖² |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for fam, methods in fams.items():
             for m, s in methods.items():
                 o = " / ".join("–" if s[k] is None else f"{s[k]:.0%}" for k in ("success_1s", "success_5s")) \
                     if "success_1s" in s else ""
+                rep = f"{s['success_reported']:.0%}" if "success_reported" in s else "–"
                 lines.append(f"| {fam} | {m} | {s['problems']} | {s['success_env']:.0%} | {s['success_env_self']:.0%} | "
-                             f"{o} | {s['time_median_s']:.2f} | {s['time_p90_s']:.2f} | "
+                             f"{rep} | {o} | {s['time_median_s']:.2f} | {s['time_p90_s']:.2f} | "
                              f"{s['path_length_median']:.2f} | {s['smoothness_median']:.3g} |")
         lines.append("")
     return "\n".join(lines)

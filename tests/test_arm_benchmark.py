@@ -129,6 +129,22 @@ def test_fast_mode_runs_end_to_end(tmp_path):
     assert "gvi: 1 problems" in text and "refused by the mesh judge" in text
 
 
+def test_success_reported_asks_the_planners_own_verdict_too():
+    """A plan clear on the meshes that the planner itself reported as failed (its own check did not
+    pass) counts in env+self but not in "reported"; OMPL's records have no own check."""
+    import arm_benchmark as ab
+    rec = lambda env_self, own: dict(env=env_self, env_self=env_self, time_s=1.0, path_length=1.0,  # noqa: E731
+                                     smoothness=1.0, **({} if own is None else {"own_check": own}))
+    gp = [rec(True, True), rec(True, False), rec(False, True), rec(False, False)]
+    s = ab.summarise(gp)
+    assert s["success_env_self"] == 0.5 and s["success_reported"] == 0.25
+    assert ab.summarise([rec(True, None), rec(False, None)])["success_reported"] == 0.5
+    line = ab.failure_line([dict(r, method="gvi") for r in gp])
+    assert "refused by the mesh judge: 1" in line and "clear on the meshes (counted in env+self, not in reported): 1" in line
+    table = ab.markdown({"ur5": {"box": {"gvi": s}}}, {})
+    assert "| box | gvi | 4 | 50% | 50% | 25% |" in table
+
+
 def test_strategy_overrides_are_parsed_into_strategy_fields():
     import arm_benchmark as ab
     from torch_gvimp.defaults import Strategy
