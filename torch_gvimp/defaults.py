@@ -46,7 +46,11 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
 7. a plan that passed is refined (``refine_iterations`` > 0, the 3-D arms' default): a few GVI
    steps from its (μ, Λ) at a smaller hinge ε and a lower temperature, which relax the mean toward
    the GP prior's smooth path where the scene leaves room; the refined plan is handed out when it
-   passes the own check too, else the unrefined one.
+   passes the own check too, else the unrefined one;
+8. a plan that passed is straightened when ``straighten`` > 0 (off by default): its mean moves
+   toward the GP prior's mean (the smoothest trajectory between the ends) as far as the own check
+   passes, trying ``straighten`` steps of that segment in one batched check; the obstacle hinge's ε
+   keeps GVI-MP's mean bent away from walls that the straight path clears.
 
 Steps 3–5 run only when needed, so a typical plan costs one batched solve; no step starts after
 ``time_budget`` seconds, and a running step stops at the end of the iteration that crosses it. A
@@ -170,6 +174,17 @@ class Strategy:
             clearance).
         refine_epsilon: ε (workspace units) of the refinement (None: the problem's own ε).
         refine_temperature: temperature of the refinement (None: the planner's last).
+        straighten: candidates of the straightening of the plan handed out, run last, once a plan
+            has passed the own check (0: none). The mean μ moves toward the GP prior's mean m (the
+            smoothest trajectory between the ends, :meth:`~torch_gvimp.Problem.prior_mean`), to
+            μ + s (m − μ) for s = 1, (n − 1)/n, …, 1/n: the largest s whose mean passes the own
+            check, and near a tight end comes no nearer to the scene (or to itself) than μ where μ
+            is nearer than the margin, is handed out with the plan's precision, else the plan
+            itself (without that rule the straight approach slid the hand through the object that
+            a grasp comes back to: 4 of seed 4343's 640 plans refused on the meshes). ∫‖q̈‖² is convex
+            in the mean and least at m, so the mean handed out is at least as smooth as the plan;
+            the obstacle hinge's ε keeps GVI-MP's mean bent away from walls the straight path
+            clears (the own check still asks its full clearance of every state).
         time_budget: seconds after which no further stage starts and a running one stops at the
             end of its current iteration (each solve gets ``time_limit`` = what is left; 0: no
             budget). The global search gets at most what is left of it.
@@ -210,6 +225,7 @@ class Strategy:
     refine_iterations: int = 0
     refine_epsilon: float | None = None
     refine_temperature: float | None = None
+    straighten: int = 0
     time_budget: float = 2.5
 
     def __post_init__(self):
@@ -268,6 +284,8 @@ class Strategy:
         if self.refine_temperature is not None:
             c.positive("refine_temperature", self.refine_temperature,
                        "temperature of the refinement (null: the planner's last)", 1.0)
+        c.integer("straighten", self.straighten, 0, 1000,
+                  "candidates of the straightening toward the prior's mean of the plan handed out (0: none)", 5)
         c.nonnegative("time_budget", self.time_budget, "seconds after which no further stage starts (0: none)", 2.5)
 
 
@@ -495,7 +513,7 @@ def sphere_margins(robot, clearance: float, like: torch.Tensor):
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
               margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2,
               clearance: float = 0.0, self_clearance: float = 0.0, exact_clearance: float = 0.0,
-              boundary_slope: float = 0.0) -> CheckBatch:
+              boundary_slope: float = 0.0, reference: torch.Tensor | None = None) -> CheckBatch:
     """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid or
     exact primitives, the robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
@@ -524,7 +542,13 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     self-collision pairs in contact at an end. ``boundary_depth`` = 0: no tolerance. With
     ``boundary_slope`` k > 0, a sphere tolerated near an end that is δ_j(s) from where it is at
     that end must also clear the scene by c_e,j − 1e-4 + k·δ_j(s) (up to m): it may leave its
-    contact, but not slide along it (its mesh would sweep through what the sphere only touches)."""
+    contact, but not slide along it (its mesh would sweep through what the sphere only touches).
+
+    With a ``reference`` mean (1 or B, N, D), one the check passes, each sphere (pair) must also
+    clear by min(its distance along the reference at the same time, m): where the tolerance near a
+    tight end lets the reference come nearer than the margin, the mean checked may come no nearer
+    than the reference does (:func:`_straighten`'s candidates, which must not slide nearer to the
+    object a grasp comes back to than the plan they straighten)."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
@@ -540,6 +564,12 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
                   if boundary_slope > 0 else None)                   # (B, M, S) from each end's centres
         tau = _tolerance(env, {k: obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}, margin,
                          boundary_depth, boundary_fade, motion, boundary_slope)
+        ref_centers = None
+        if reference is not None:
+            ref_centers = problem.robot.sphere_centers(dense_states(problem, reference.to(mean), points)[:, 1:-1, :n])
+            floor = torch.minimum(obstacle.signed_distance_from_centers(ref_centers),
+                                  torch.as_tensor(margin).to(env).expand(env.shape[-1:]))
+            tau = torch.maximum(tau, floor - 1e-9)
         ok = (env >= tau).flatten(1).all(-1)
         clear = env.flatten(1).amin(-1) if env.shape[-1] else env.new_full((B,), float("inf"))
         viol = torch.zeros_like(clear)
@@ -556,6 +586,9 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
                 margin_p[self_factor.pairs.shape[0]:] += exact_clearance          # the exact-link rows
                 tau_p = _tolerance(pair, {k: self_factor.signed_distance_from_centers(c) for k, c in ends_c.items()},
                                    margin_p, boundary_depth, boundary_fade)
+                if ref_centers is not None:
+                    floor_p = torch.minimum(self_factor.signed_distance_from_centers(ref_centers), margin_p)
+                    tau_p = torch.maximum(tau_p, floor_p - 1e-9)
                 ok = ok & (pair >= tau_p).flatten(1).all(-1)
                 selfc = pair.flatten(1).amin(-1)
             else:
@@ -564,11 +597,11 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     return CheckBatch(clear, viol, selfc, passed)
 
 
-def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:
+def _strategy_check(problem, mean: torch.Tensor, st: Strategy, reference: torch.Tensor | None = None) -> CheckBatch:
     """:func:`own_check` with the strategy's settings (what every stage of :func:`plan_with_defaults` runs)."""
     return own_check(problem, mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
                      st.boundary_fade, st.check_clearance, st.check_self_clearance, st.check_exact_clearance,
-                     st.boundary_slope)
+                     st.boundary_slope, reference)
 
 
 def with_interpolation(problem, k: int):
@@ -642,7 +675,8 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         a :class:`~torch_gvimp.PlanResult` holding every seed of every round that ran, in order
         (K per round; ``mean`` (K·rounds, N, D), costs, history and covariances alike), and last
         the refined plan when a refinement was kept (one row, handed out; its costs are those of
-        the problem at ``refine_epsilon``). A polished round's ``costs`` are those of the
+        the problem at ``refine_epsilon``), then the straightened plan when one was kept (one row,
+        handed out; its costs those of the plan it straightened). A polished round's ``costs`` are those of the
         interpolated problem, and its ``history`` continues through the polish (shorter
         histories are padded with their last row). ``result.problem`` is the problem the best
         seed's stage ran on (with a kept refinement, the problem at ``refine_epsilon``). ``result.report`` is the
@@ -674,10 +708,12 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     polish_problem = with_interpolation(problem, max(problem.interpolation, st.polish_interpolation))
     stages, rounds = [], []
 
-    def run(name, pl, prob, mean, prec=None):
+    def run(name, pl, prob, mean, prec=None, check=None):
+        """One stage: ``pl`` from (mean, prec) on ``prob``, own-checked (``check``: the check of
+        ``mean`` already made, for a planner that runs no iteration)."""
         ts = time.perf_counter()
         r = _limited(pl, time_left()).solve(prob, init_mean=mean, init_precision=prec)
-        check = _strategy_check(prob, r.mean, st)
+        check = _strategy_check(prob, r.mean, st) if check is None else check
         first = sum(len(x[0].mean) for x in rounds)
         stages.append(Stage(name, (first, first + len(r.mean)), r.iterations, time.perf_counter() - ts,
                             int(check.passed.sum())))
@@ -758,7 +794,14 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         refined = _refine(run, problem, planner, st, T_end, last, best - offset)
         if refined is not None:
             rounds.append(refined)
-            last, best = refined[0], offset + len(last.mean)
+            last, offset = refined[0], offset + len(last.mean)
+            best = offset
+    if passed and st.straighten and time_left() > 0:
+        straight = _straighten(run, problem, planner, st, last, best - offset)
+        if straight is not None:
+            rounds.append(straight)
+            last, offset = straight[0], offset + len(last.mean)
+            best = offset
     out = _concat([r[0] for r in rounds]) if len(rounds) > 1 else last
     out.problem = last.problem
     out.iterations = sum(s.iterations for s in stages if s.stage.startswith(("plan", "polish", "refine")))
@@ -851,6 +894,33 @@ def _refine(run, problem, planner, st, T_end, res, b):
         return ref, check
     run.drop_last()
     return None
+
+
+def _straighten(run, problem, planner, st, res, b):
+    """The straightening (``st.straighten`` = n candidates) of row b of the stage result ``res``,
+    the plan to be handed out: μ + s (m − μ), m = ``problem.prior_mean()``, s = 1, (n − 1)/n, …,
+    1/n, own-checked (no nearer than μ where the tolerance near a tight end lets μ come nearer than
+    the margin: ``own_check``'s ``reference``): s = 1 first, the others in one batch when it fails. Returns (result, check)
+    of one row, the largest s that passes, with row b's precision ("straighten" stage), or None
+    when none passes (no stage)."""
+    mu = res.mean[b]
+    n = st.straighten
+    s = torch.arange(n, 0, -1, dtype=mu.dtype, device=mu.device) / n                        # (n,)
+    cand = mu + s[:, None, None] * (problem.prior_mean(1)[0].to(mu) - mu)                    # (n, N, D)
+    k, check = None, None
+    for part in (slice(0, 1), slice(1, n)):           # most plans that the straight path clears stop here
+        if part.start >= n:
+            break
+        c = _strategy_check(problem, cand[part], st, reference=mu[None])
+        if bool(c.passed.any()):
+            i = int(torch.nonzero(c.passed)[0])
+            k, check = part.start + i, CheckBatch(*(None if t is None else t[i:i + 1] for t in c))
+            break
+    if k is None:
+        return None
+    as_is = _replace(planner, float(res.temperature), 0)          # costs at the plan's own ε and T
+    return run("straighten", as_is, getattr(res, "problem", None) or problem, cand[k:k + 1],
+               res.precision.index(slice(b, b + 1)), check=check)
 
 
 def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):

@@ -374,6 +374,18 @@ class Problem:
         x = torch.cat([q, v], -1)
         return x.expand(batch, -1, -1).clone() if x.shape[0] == 1 else x
 
+    def prior_mean(self, batch: int = 1) -> torch.Tensor:
+        """The minimiser of the linear factors (the GP prior and the start and goal factors), the
+        smoothest trajectory between the ends: (B, N, D). One Newton step from the straight line,
+        exact for a quadratic: x* = x − Λ⁻¹ ∇ψ(x) with Λ = :meth:`prior_precision`. For ends at rest
+        it is the rest-to-rest cubic q(t) = q₀ + (q₁ − q₀)(3s² − 2s³), s = t / T, up to the ends'
+        factors' give (the constant-velocity prior's ∫‖q̈‖² is least there)."""
+        from .linalg import BlockTridiag
+        x = self.straight_line(batch)
+        d, lo = self.prior_precision(x.shape[0])
+        step = BlockTridiag(d.to(x), lo.to(x)).solve(self.prior_gradient(x))
+        return x - step
+
     def prior_precision(self, batch: int):
         """Precision of the linear factors (boundaries + GP), unscaled: (diag, lower) blocks."""
         N = self.n_states

@@ -1,0 +1,122 @@
+"""The GP prior's mean (``Problem.prior_mean``) and the straightening of the plan handed out
+(``Strategy.straighten``)."""
+import warnings
+
+import pytest
+import torch
+
+import torch_gvimp as tg
+from torch_gvimp import defaults as tgd
+
+from test_plan_stages import wall_problem
+
+PLAIN = dict(time_budget=0)
+
+
+def smoothness(p, mean):
+    """∫‖q̈‖² of the cubic Hermite curves through the support states of means (B, N, D) → (B,)."""
+    n, h = p.dof, p.dt
+    q, v = mean[..., :n], mean[..., n:]
+    dq = q[:, 1:] - q[:, :-1]
+    a0 = (6 * dq - h * (4 * v[:, :-1] + 2 * v[:, 1:])) / h ** 2
+    a1 = (-6 * dq + h * (2 * v[:, :-1] + 4 * v[:, 1:])) / h ** 2
+    return (h / 3 * (a0 * a0 + a0 * a1 + a1 * a1)).sum((1, 2))
+
+
+def test_prior_mean_is_the_rest_to_rest_cubic_and_zeroes_the_prior_gradient():
+    w = wall_problem(1.05)
+    kw = dict(tgd.problem_defaults(w.robot), boundary_cov=1e-10)        # ends held as the 3-D arms hold them
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = tg.Problem(w.robot, w.sdf, w.start_state[0, :2], w.goal_state[0, :2], **kw)
+    m = p.prior_mean(2)
+    assert m.shape == (2, p.n_states, p.state_dim)
+    scale = float(p.prior_gradient(p.straight_line(1)).abs().max())
+    assert float(p.prior_gradient(m).abs().max()) < 1e-9 * scale          # the minimiser, to round-off
+    s = torch.linspace(0, 1, p.n_states, dtype=p.dtype)[:, None]
+    q0, q1 = p.start_state[0, :2], p.goal_state[0, :2]
+    cubic_q = q0 + (q1 - q0) * (3 * s ** 2 - 2 * s ** 3)
+    cubic_v = (q1 - q0) * (6 * s - 6 * s ** 2) / p.total_time
+    torch.testing.assert_close(m[0, :, :2], cubic_q, atol=1e-6, rtol=0)
+    torch.testing.assert_close(m[0, :, 2:], cubic_v, atol=1e-6, rtol=0)
+    # the least ∫‖q̈‖² of any trajectory between the ends: less than the constant-velocity line's
+    # corners and than a perturbed copy of itself
+    bumped = m[:1].clone()
+    bumped[0, 5:9, 1] += 0.1
+    assert float(smoothness(p, m[:1])) < float(smoothness(p, bumped))
+    assert float(smoothness(p, m[:1])) == pytest.approx(12 * float((q1 - q0).square().sum()) / p.total_time ** 3,
+                                                        rel=1e-4)
+
+
+def test_a_plan_the_straight_path_clears_is_handed_out_as_the_prior_mean():
+    """A goal 5 cm right of a wall, reached along y = 0 from the right: the line is clear, so the
+    straightened plan is the prior's mean itself (s = 1), it passes the own check, is smoother
+    than the plan GVI-MP found (its hinge at ε = 0.7 holds the approach off the wall), keeps that
+    plan's precision, and the rows before it are the unstraightened result's."""
+    p = wall_problem(1.05)
+    plain = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=PLAIN)
+    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(PLAIN, straighten=4))
+    assert plain.report.passed and r.report.passed
+    k, b = len(plain.mean), plain.report.best_index
+    last = r.report.stages[-1]
+    assert last.stage == "straighten" and last.rows == (k, k + 1) and r.report.best_index == k
+    assert torch.equal(r.mean[:k], plain.mean)
+    torch.testing.assert_close(r.mean[k], p.prior_mean()[0])
+    torch.testing.assert_close(r.precision.diag[k], plain.precision.diag[b])
+    assert float(smoothness(p, r.mean[k:])) < float(smoothness(p, plain.mean[b:b + 1]))
+    assert bool(tgd._strategy_check(p, r.mean[k:], tgd._strategy(p, PLAIN)).passed[0])
+
+
+def test_around_a_wall_the_plan_moves_toward_the_prior_mean_as_far_as_the_own_check_allows():
+    """Behind the wall the prior's mean runs through it: of s = 1, 7/8, …, 1/8 the largest s whose
+    mean μ + s (m − μ) passes the own check is handed out, every larger s fails it, and with one
+    candidate (s = 1, through the wall) nothing is straightened."""
+    p = wall_problem(-4.0)
+    st = tgd._strategy(p, PLAIN)
+    plain = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=PLAIN)
+    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(PLAIN, straighten=8))
+    assert plain.report.passed and r.report.passed
+    k, b = len(plain.mean), plain.report.best_index
+    assert r.report.stages[-1].stage == "straighten" and r.report.best_index == k
+    mu, m = plain.mean[b], p.prior_mean()[0]
+    assert not bool(tgd._strategy_check(p, m[None], st).passed[0])          # the line crosses the wall
+    s = torch.arange(8, 0, -1, dtype=mu.dtype) / 8
+    cand = mu + s[:, None, None] * (m - mu)
+    ok = tgd._strategy_check(p, cand, st).passed
+    first = int(torch.nonzero(ok)[0])
+    assert 0 < first and not bool(ok[:first].any())
+    torch.testing.assert_close(r.mean[k], cand[first])
+    assert float(smoothness(p, r.mean[k:])) < float(smoothness(p, plain.mean[b:b + 1]))
+    one = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(PLAIN, straighten=1))
+    assert "straighten" not in [x.stage for x in one.report.stages]
+    assert torch.equal(one.mean, plain.mean) and one.report.best_index == b
+
+
+def test_no_straightening_for_a_failed_plan():
+    p = wall_problem(-4.0)
+    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0),
+                               strategy=dict(straighten=4, time_budget=1e-6))
+    assert [s.stage for s in r.report.stages] == ["plan 0"]
+    with pytest.raises(tg.checks.SettingError, match="straighten"):
+        tgd.Strategy(straighten=-1)
+
+
+def test_with_a_reference_the_own_check_lets_no_sphere_nearer_than_the_reference_near_a_tight_end():
+    """A goal 5 cm into a wall (tolerated: the own check lets the sphere near it come no nearer than
+    at the goal, fading to the full margin): a mean that comes to the wall sooner than the
+    reference passes the plain check but not the check against the reference, where the reference
+    is nearer than the margin; the reference passes against itself, and so does a mean that keeps
+    further off than it."""
+    p = wall_problem(0.95)
+    st = tgd._strategy(p, PLAIN)
+    ref = p.prior_mean()
+    g = p.goal_state[0]
+    soon = ref.clone()
+    soon[0, -3:-1] = g + 0.5 * (ref[0, -3:-1] - g)                     # halfway to the goal, at half the speed
+    off = ref.clone()
+    off[0, -3:-1, 0] += 0.02                                            # 2 cm further off the wall
+    plain = tgd._strategy_check(p, torch.cat([ref, soon, off]), st)
+    assert plain.passed.tolist() == [True, True, True]
+    against = tgd._strategy_check(p, torch.cat([ref, soon, off]), st, reference=ref)
+    assert against.passed.tolist() == [True, False, True]
+    torch.testing.assert_close(against.clearance, plain.clearance)      # what is reported is unchanged
