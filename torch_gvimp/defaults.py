@@ -49,8 +49,9 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    passes the own check too, else the unrefined one;
 8. a plan that passed is straightened when ``straighten`` > 0 (off by default): its mean moves
    toward the GP prior's mean (the smoothest trajectory between the ends) as far as the own check
-   passes, trying ``straighten`` steps of that segment in one batched check; the obstacle hinge's ε
-   keeps GVI-MP's mean bent away from walls that the straight path clears.
+   passes (and, near a tight end, no nearer than the plan), trying ``straighten`` steps of that
+   segment (the whole way first, then the others in one batch); the obstacle hinge's ε keeps
+   GVI-MP's mean bent away from walls that the straight path clears.
 
 Steps 3–5 run only when needed, so a typical plan costs one batched solve; no step starts after
 ``time_budget`` seconds, and a running step stops at the end of the iteration that crosses it. A
@@ -360,7 +361,12 @@ KINDS = {
         # holding each sphere and pair to its own value at a tight end (session 13: tuning seed 4343's
         # 640 problems of session 12, Panda 318 -> 317 and UR5 309 -> 313 of 320; per-family p90 above
         # 2 s gone: Panda table_pick 2.00 -> 1.22 s, UR5 cage 2.21 -> 1.54 s, table_under_pick
-        # 2.10 -> 1.49 s; medians unchanged, 0.42 s)
+        # 2.10 -> 1.49 s; medians unchanged, 0.42 s); the global round's RRT asks the own check's
+        # self-collision margins, check_exact_clearance against the UR5's plate included (session 14,
+        # the same 640 problems: Panda 317 -> 318, UR5 313 -> 315, UR5 p90 0.68 -> 0.60 s)
+        # straighten stays 0: the straight approach to a tight goal slid the hand through its object
+        # (4 refusals on seed 4343), and held near tight ends to the plan's own distances it was kept
+        # on 3 of 314 UR5 plans for 0.1 s more a plan (session 14, docs/arm-benchmark.md)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_before_plan=True,
                           global_after_map=True, global_path_before_polish=True,
                           map_gn_iterations=20,
