@@ -19,6 +19,9 @@ its first and last states within ``ENDS_TOL`` (0.01 rad, MoveIt's default allowe
 tolerance of trajectory execution) of them, joint by joint (``end_error``). "env+self, reported"
 asks in addition that the planner reported the plan as a success (GVI-MP, GPMP2: its own check
 passed, else ``torch-gvimp plan`` reports the plan as failed); OMPL's solved paths count as reported.
+GPMP2 reports no verdict of its own (its records' ``own_check`` is the plain check, without the
+tolerance near a tight end, which its MAPs, touching their grasp objects, nearly always fail):
+its column shows –.
 
 Methods:
 
@@ -353,7 +356,8 @@ def summarise(records: list) -> dict:
            "success_env_self": len(ok) / max(len(records), 1),
            # what a user can run: clear on the meshes and reported as a success by the planner
            # (its own check passed; OMPL's records have no own check, their success is its own)
-           "success_reported": sum(bool(r.get("own_check", True)) for r in ok) / max(len(records), 1),
+           "success_reported": (None if any(r.get("method") == "gpmp2" for r in records) else
+                                sum(bool(r.get("own_check", True)) for r in ok) / max(len(records), 1)),
            "time_median_s": med([r["time_s"] for r in records]), "time_p90_s": _pct([r["time_s"] for r in records], 90),
            "path_length_median": med([r["path_length"] for r in ok]),
            "smoothness_median": med([r["smoothness"] for r in ok])}
@@ -387,14 +391,15 @@ def failure_line(records: list, method: str = "gvi") -> str:
     failed = [r["time_s"] for r in rs if not r.get("env_self")]
     wrong = sum(bool(r.get("own_check")) and not r.get("env_self") for r in rs)
     unclaimed = sum(r.get("own_check") is False and bool(r.get("env_self")) for r in rs)
+    claims = (f"; failed its own check but clear on the meshes (counted in env+self, not in reported): {unclaimed}"
+              if method == "gvi" else "")
     ends = sum(r.get("ends_ok") is False for r in rs)
     errs = [r["end_error"] for r in rs if "end_error" in r]
     times = (f"; failure times (s): median {statistics.median(failed):.2f}, max {max(failed):.2f}" if failed else "")
     drift = (f"; ends off the start or goal by > {ENDS_TOL} rad: {ends} (end error median {statistics.median(errs):.1e}, "
              f"max {max(errs):.1e} rad)" if errs else "")
     return (f"{method}: {len(rs)} problems, {len(failed)} failed{times}; passed its own check but refused by "
-            f"the mesh judge: {wrong}; failed its own check but clear on the meshes (counted in env+self, not in "
-            f"reported): {unclaimed}{drift}")
+            f"the mesh judge: {wrong}{claims}{drift}")
 
 
 def tables_from(paths, out: Path | None = None, log=print) -> str:
@@ -425,7 +430,7 @@ def markdown(summary: dict, notes: dict) -> str:
             for m, s in methods.items():
                 o = " / ".join("–" if s[k] is None else f"{s[k]:.0%}" for k in ("success_1s", "success_5s")) \
                     if "success_1s" in s else ""
-                rep = f"{s['success_reported']:.0%}" if "success_reported" in s else "–"
+                rep = "–" if s.get("success_reported") is None else f"{s['success_reported']:.0%}"
                 lines.append(f"| {fam} | {m} | {s['problems']} | {s['success_env']:.0%} | {s['success_env_self']:.0%} | "
                              f"{rep} | {o} | {s['time_median_s']:.2f} | {s['time_p90_s']:.2f} | "
                              f"{s['path_length_median']:.2f} | {s['smoothness_median']:.3g} |")

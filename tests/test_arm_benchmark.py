@@ -143,6 +143,10 @@ def test_success_reported_asks_the_planners_own_verdict_too():
     assert "refused by the mesh judge: 1" in line and "clear on the meshes (counted in env+self, not in reported): 1" in line
     table = ab.markdown({"ur5": {"box": {"gvi": s}}}, {})
     assert "| box | gvi | 4 | 50% | 50% | 25% |" in table
+    g = ab.summarise([dict(r, method="gpmp2") for r in gp])          # GPMP2 reports no verdict of its own
+    assert g["success_reported"] is None and "| box | gpmp2 | 4 | 50% | 50% | – |" in ab.markdown(
+        {"ur5": {"box": {"gpmp2": g}}}, {})
+    assert "not in reported" not in ab.failure_line([dict(r, method="gpmp2") for r in gp], "gpmp2")
 
 
 def test_strategy_overrides_are_parsed_into_strategy_fields():
