@@ -363,7 +363,8 @@ KINDS = {
         # 2 s gone: Panda table_pick 2.00 -> 1.22 s, UR5 cage 2.21 -> 1.54 s, table_under_pick
         # 2.10 -> 1.49 s; medians unchanged, 0.42 s); the global round's RRT asks the own check's
         # self-collision margins, check_exact_clearance against the UR5's plate included (session 14,
-        # the same 640 problems: Panda 317 -> 318, UR5 313 -> 315, UR5 p90 0.68 -> 0.60 s)
+        # the same 640 problems: UR5 313 -> 315, its p90 0.68 -> 0.60 s; the Panda and the WAM model
+        # no link exactly and are unchanged)
         # straighten stays 0: the straight approach to a tight goal slid the hand through its object
         # (4 refusals on seed 4343), and held near tight ends to the plan's own distances it was kept
         # on 3 of 314 UR5 plans for 0.1 s more a plan (session 14, docs/arm-benchmark.md)
