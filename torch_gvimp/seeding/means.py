@@ -179,8 +179,8 @@ def global_seed_means(problem, k: int, generator: torch.Generator | None = None,
     batch, max_nodes = extra.get("batch", 32), extra.get("max_nodes", 32768)
     n = problem.dof
     start, goal = problem.start_state[0, :n], problem.goal_state[0, :n]
-    depth = {key: extra[key] for key in ("boundary_depth", "self_margin", "exact_margin") if key in extra}
-    checks = [sphere_validity(problem, m, boundary_radius=st["boundary_radius"], **depth)
+    validity_kw = {key: extra[key] for key in ("boundary_depth", "self_margin", "exact_margin") if key in extra}
+    checks = [sphere_validity(problem, m, boundary_radius=st["boundary_radius"], **validity_kw)
               for m in dict.fromkeys([st["margin"], st["fallback_margin"]])]
     checks = [v for v in checks if bool(v(torch.stack([start, goal])).all())]
     if not checks:
