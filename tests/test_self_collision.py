@@ -387,3 +387,14 @@ def test_ur5_plate_frees_the_tube_the_spheres_blocked():
     assert sphere_gap < -0.005 and plate_gap > 0.005, (sphere_gap, plate_gap)
     f = SelfCollisionFactor(robot, sp.pairs_for(robot, robot.srdf_file), epsilon=0.0, sigma_self=2e-4)
     assert float(f.clearance(q)[0]) > 0
+
+
+def test_row_margins_add_the_exact_margin_to_the_exact_link_rows_only():
+    robot = tg.robots.load("ur5")
+    f = SelfCollisionFactor(robot, sp.pairs_for(robot, robot.srdf_file), epsilon=0.03, sigma_self=2e-4)
+    P = f.pairs.shape[0]
+    m = f.row_margins(0.001, 0.002, torch.zeros(1, dtype=F64))
+    assert m.shape == (f.num_pairs,) and f.num_pairs > P > 0
+    assert torch.all(m[:P] == 0.001) and torch.allclose(m[P:], torch.full_like(m[P:], 0.003))
+    plate = SelfCollisionFactor(BallOverPlate(), [[0, 1]], epsilon=0.05, sigma_self=1e-3)
+    assert plate.row_margins(0.0, 0.002, torch.zeros(1, dtype=F64)).tolist() == [0.002]

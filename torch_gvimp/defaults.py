@@ -589,8 +589,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         if self_factor is not None:
             pair = self_factor.signed_distance_from_centers(centers)          # (B, M, P)
             if pair.shape[-1]:
-                margin_p = pair.new_full(pair.shape[-1:], self_clearance)
-                margin_p[self_factor.pairs.shape[0]:] += exact_clearance          # the exact-link rows
+                margin_p = self_factor.row_margins(self_clearance, exact_clearance, pair)
                 tau_p = _tolerance(pair, {k: self_factor.signed_distance_from_centers(c) for k, c in ends_c.items()},
                                    margin_p, boundary_depth, boundary_fade)
                 if ref_centers is not None:

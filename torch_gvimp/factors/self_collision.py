@@ -99,6 +99,15 @@ class SelfCollisionFactor(SphereHingeFactor):
         """The number of hinges: P sphere pairs plus the sphere–exact-link rows."""
         return int(self.pairs.shape[0]) + sum(len(idx) for _, _, idx in self.exact_rows)
 
+    def row_margins(self, pair_margin: float, exact_margin: float, like: torch.Tensor) -> torch.Tensor:
+        """A clearance per hinge row, in the order of :meth:`signed_distance_from_centers`:
+        ``pair_margin`` for the sphere pairs, ``pair_margin + exact_margin`` for the sphere–exact-link
+        rows: (K,), K = :attr:`num_pairs`, in ``like``'s dtype and device. The one place that knows
+        which rows are the exact ones (the own check and the RRT validity both ask this)."""
+        m = like.new_full((self.num_pairs,), float(pair_margin))
+        m[self.pairs.shape[0]:] += float(exact_margin)
+        return m
+
     def _consts(self, like: torch.Tensor):
         key = (like.dtype, like.device)
         c = self._cache.get(key)

@@ -100,10 +100,11 @@ class SphereValidity:
                     own = sc.signed_distance_from_centers(centers)
                 else:
                     own = sc.clearance(q)
-                own = own.reshape(q.shape[0], -1) - self.self_margin
-                pairs = getattr(sc, "pairs", None)
-                if self.exact_margin and pairs is not None and own.shape[-1] > pairs.shape[0]:
-                    own = torch.cat([own[:, :pairs.shape[0]], own[:, pairs.shape[0]:] - self.exact_margin], -1)
+                own = own.reshape(q.shape[0], -1)
+                if hasattr(sc, "row_margins"):        # a SelfCollisionFactor: its exact-link rows ask more
+                    own = own - sc.row_margins(self.self_margin, self.exact_margin, own)
+                else:
+                    own = own - self.self_margin
                 parts.append(own)
             if self.limits is not None:
                 lo, hi = (torch.as_tensor(t).to(q) for t in self.limits)
