@@ -8,7 +8,7 @@ import torch
 import torch_gvimp as tg
 from torch_gvimp import defaults as tgd
 
-from test_plan_stages import wall_problem
+from test_plan_stages import WALL, WALL_S, wall_problem
 
 PLAIN = dict(time_budget=0)
 
@@ -82,7 +82,7 @@ def test_around_a_wall_the_plan_moves_toward_the_prior_mean_as_far_as_the_own_ch
     assert not bool(tgd._strategy_check(p, m[None], st).passed[0])          # the line crosses the wall
     s = torch.arange(8, 0, -1, dtype=mu.dtype) / 8
     cand = mu + s[:, None, None] * (m - mu)
-    ok = tgd._strategy_check(p, cand, st).passed
+    ok = tgd._strategy_check(p, cand, tgd._straighten_strategy(st)).passed
     first = int(torch.nonzero(ok)[0])
     assert 0 < first and not bool(ok[:first].any())
     torch.testing.assert_close(r.mean[k], cand[first])
@@ -101,22 +101,40 @@ def test_no_straightening_for_a_failed_plan():
         tgd.Strategy(straighten=-1)
 
 
-def test_with_a_reference_the_own_check_lets_no_sphere_nearer_than_the_reference_near_a_tight_end():
-    """A goal 5 cm into a wall (tolerated: the own check lets the sphere near it come no nearer than
-    at the goal, fading to the full margin): a mean that comes to the wall sooner than the
-    reference passes the plain check but not the check against the reference, where the reference
-    is nearer than the margin; the reference passes against itself, and so does a mean that keeps
-    further off than it."""
-    p = wall_problem(0.95)
-    st = tgd._strategy(p, PLAIN)
-    ref = p.prior_mean()
-    g = p.goal_state[0]
-    soon = ref.clone()
-    soon[0, -3:-1] = g + 0.5 * (ref[0, -3:-1] - g)                     # halfway to the goal, at half the speed
-    off = ref.clone()
-    off[0, -3:-1, 0] += 0.02                                            # 2 cm further off the wall
-    plain = tgd._strategy_check(p, torch.cat([ref, soon, off]), st)
-    assert plain.passed.tolist() == [True, True, True]
-    against = tgd._strategy_check(p, torch.cat([ref, soon, off]), st, reference=ref)
-    assert against.passed.tolist() == [True, False, True]
-    torch.testing.assert_close(against.clearance, plain.clearance)      # what is reported is unchanged
+def test_the_straight_path_may_leave_a_tight_goal_but_not_slide_along_its_contact():
+    """A goal 1 cm into the wall (tolerated), reached from 4 m up along it: the prior's mean slides
+    down the wall into the goal. The plain own check passes it (no sphere nearer than at the goal,
+    fading to the margin), so with ``straighten_slope`` 0 it is handed out; with 0.5 it is refused
+    (near the goal the sphere moves 4 m along the wall per 0.6 m away from it), and of s = 1, 7/8,
+    …, 1/8 the largest s that leaves the contact fast enough is handed out, every larger s fails,
+    and it is still smoother than the plan it straightens."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        robot = tg.PointRobot(dim=2, radius=0.5)
+        p = tg.Problem(robot, tg.SDFGrid.from_boxes(WALL, WALL_S, origin=(-8, -8), shape=(321, 321), cell_size=0.05),
+                       torch.tensor([1.6, 4.0], dtype=torch.float64), torch.tensor([0.99, 0.0], dtype=torch.float64),
+                       **tgd.problem_defaults(robot))
+    assert float(p.boundary_clearance()["goal"]) == pytest.approx(-0.01, abs=2e-3)
+    m = p.prior_mean()[0]
+    slid = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0),
+                                  strategy=dict(PLAIN, straighten=8, straighten_slope=0.0))
+    assert slid.report.stages[-1].stage == "straighten"
+    torch.testing.assert_close(slid.mean[slid.report.best_index], m)
+    st = tgd._strategy(p, dict(PLAIN, straighten=8))
+    assert st.straighten_slope == 0.5 and st.boundary_slope == 0.0
+    sst = tgd._straighten_strategy(st)
+    assert sst.boundary_slope == 0.5 and not bool(tgd._strategy_check(p, m[None], sst).passed[0])
+    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(PLAIN, straighten=8))
+    plain = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=PLAIN)
+    k, b = len(plain.mean), plain.report.best_index
+    assert r.report.stages[-1].stage == "straighten" and r.report.best_index == k
+    mu = plain.mean[b]
+    s = torch.arange(8, 0, -1, dtype=mu.dtype) / 8
+    cand = mu + s[:, None, None] * (m - mu)
+    ok = tgd._strategy_check(p, cand, sst).passed
+    first = int(torch.nonzero(ok)[0])
+    assert 0 < first and not bool(ok[:first].any())
+    torch.testing.assert_close(r.mean[k], cand[first])
+    assert float(smoothness(p, r.mean[k:])) < float(smoothness(p, plain.mean[b:b + 1]))
+    with pytest.raises(tg.checks.SettingError, match="straighten_slope"):
+        tgd.Strategy(straighten_slope=-0.1)

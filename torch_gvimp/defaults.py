@@ -47,11 +47,12 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    steps from its (μ, Λ) at a smaller hinge ε and a lower temperature, which relax the mean toward
    the GP prior's smooth path where the scene leaves room; the refined plan is handed out when it
    passes the own check too, else the unrefined one;
-8. a plan that passed is straightened when ``straighten`` > 0 (off by default): its mean moves
-   toward the GP prior's mean (the smoothest trajectory between the ends) as far as the own check
-   passes (and, near a tight end, no nearer than the plan), trying ``straighten`` steps of that
-   segment (the whole way first, then the others in one batch); the obstacle hinge's ε keeps
-   GVI-MP's mean bent away from walls that the straight path clears.
+8. a plan that passed is straightened when ``straighten`` > 0 (the 3-D arms' default): its mean
+   moves toward the GP prior's mean (the smoothest trajectory between the ends) as far as the own
+   check passes (near a tight end leaving the contact, not sliding along it: ``straighten_slope``),
+   trying ``straighten`` steps of that segment (the whole way first, then the others in one
+   batch); the obstacle hinge's ε keeps GVI-MP's mean bent away from walls that the straight path
+   clears.
 
 Steps 3–5 run only when needed, so a typical plan costs one batched solve; no step starts after
 ``time_budget`` seconds, and a running step stops at the end of the iteration that crosses it. A
@@ -179,13 +180,17 @@ class Strategy:
             has passed the own check (0: none). The mean μ moves toward the GP prior's mean m (the
             smoothest trajectory between the ends, :meth:`~torch_gvimp.Problem.prior_mean`), to
             μ + s (m − μ) for s = 1, (n − 1)/n, …, 1/n: the largest s whose mean passes the own
-            check, and near a tight end comes no nearer to the scene (or to itself) than μ where μ
-            is nearer than the margin, is handed out with the plan's precision, else the plan
-            itself (without that rule the straight approach slid the hand through the object that
-            a grasp comes back to: 4 of seed 4343's 640 plans refused on the meshes). ∫‖q̈‖² is convex
-            in the mean and least at m, so the mean handed out is at least as smooth as the plan;
-            the obstacle hinge's ε keeps GVI-MP's mean bent away from walls the straight path
-            clears (the own check still asks its full clearance of every state).
+            check with ``boundary_slope`` at least ``straighten_slope`` is handed out, with the
+            plan's precision, else the plan itself. ∫‖q̈‖² is convex in the mean and least at m,
+            so the mean handed out is at least as smooth as the plan; the obstacle hinge's ε keeps
+            GVI-MP's mean bent away from walls that the straight path clears (the own check still
+            asks its full clearance of every state).
+        straighten_slope: the ``boundary_slope`` (at least) of the own check of the
+            straightening's candidates: near a tight end a sphere may leave its contact but not
+            slide along it. The plan GVI-MP found approaches a grasp the way its factors led it;
+            the straight path may approach it sideways, and with the plain tolerance it slid the
+            hand through the object (4 of tuning seed 4343's 640 plans refused on the meshes,
+            session 14; none with 0.5, session 15).
         time_budget: seconds after which no further stage starts and a running one stops at the
             end of its current iteration (each solve gets ``time_limit`` = what is left; 0: no
             budget). The global search gets at most what is left of it.
@@ -227,6 +232,7 @@ class Strategy:
     refine_epsilon: float | None = None
     refine_temperature: float | None = None
     straighten: int = 0
+    straighten_slope: float = 0.5
     time_budget: float = 2.5
 
     def __post_init__(self):
@@ -287,6 +293,8 @@ class Strategy:
                        "temperature of the refinement (null: the planner's last)", 1.0)
         c.integer("straighten", self.straighten, 0, 1000,
                   "candidates of the straightening toward the prior's mean of the plan handed out (0: none)", 5)
+        c.nonnegative("straighten_slope", self.straighten_slope,
+                      "boundary_slope the straightening's candidates are checked with (at least)", 0.5)
         c.nonnegative("time_budget", self.time_budget, "seconds after which no further stage starts (0: none)", 2.5)
 
 
@@ -365,15 +373,19 @@ KINDS = {
         # self-collision margins, check_exact_clearance against the UR5's plate included (session 14,
         # the same 640 problems: UR5 313 -> 315, its p90 0.68 -> 0.60 s; the Panda and the WAM model
         # no link exactly and are unchanged)
-        # straighten stays 0: the straight approach to a tight goal slid the hand through its object
-        # (4 refusals on seed 4343), and held near tight ends to the plan's own distances it was kept
-        # on 3 of 314 UR5 plans for 0.1 s more a plan (session 14, docs/arm-benchmark.md)
+        # straighten 5 with straighten_slope 0.5: the plan's mean moved toward the prior's as far as
+        # the own check passes, near a tight end leaving the contact and not sliding along it. Plain,
+        # the straight approach to a tight goal slid the hand through its object (session 14: 4 of
+        # seed 4343's 640 plans refused on the meshes); held to the plan's own distances near a tight
+        # end it was kept on 3 of 314 UR5 plans. With the slope (session 15, candidates judged on the
+        # meshes): seed 4343 and 31337's box and shelves, no refusal; the box's plans the straight
+        # cubic on 59 of 60 (OMPL's simplified path there is the straight line, nothing is smoother)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_before_plan=True,
                           global_after_map=True, global_path_before_polish=True,
                           map_gn_iterations=20,
                           map_gn_check_every=10, map_iterations_passing=6, global_searches=2,
                           global_shortcut_rounds=8, check_exact_clearance=0.002, refine_iterations=8,
-                          refine_epsilon=0.03, refine_temperature=1.0),
+                          refine_epsilon=0.03, refine_temperature=1.0, straighten=5),
         over_scene=True,
         # GPMP2 keeps the prior balance of qc = 0.8, the 3-D arms' qc before GVI-MP's was stiffened
         # (issue 14): the MAP has no entropy to hold it off the desk (docs/success-rate.md)
@@ -520,7 +532,7 @@ def sphere_margins(robot, clearance: float, like: torch.Tensor):
 def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 1e-3,
               margin_cells: float = 0.0, boundary_depth: float = 0.0, boundary_fade: float = 0.2,
               clearance: float = 0.0, self_clearance: float = 0.0, exact_clearance: float = 0.0,
-              boundary_slope: float = 0.0, reference: torch.Tensor | None = None) -> CheckBatch:
+              boundary_slope: float = 0.0) -> CheckBatch:
     """The planner's own verdict on means (B, N, D), with what the planner has (its SDF grid or
     exact primitives, the robot's limits, its self-collision factor): a :class:`CheckBatch`.
 
@@ -549,13 +561,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     self-collision pairs in contact at an end. ``boundary_depth`` = 0: no tolerance. With
     ``boundary_slope`` k > 0, a sphere tolerated near an end that is δ_j(s) from where it is at
     that end must also clear the scene by c_e,j − 1e-4 + k·δ_j(s) (up to m): it may leave its
-    contact, but not slide along it (its mesh would sweep through what the sphere only touches).
-
-    With a ``reference`` mean (1 or B, N, D), one the check passes, each sphere (pair) must also
-    clear by min(its distance along the reference at the same time, m): where the tolerance near a
-    tight end lets the reference come nearer than the margin, the mean checked may come no nearer
-    than the reference does (:func:`_straighten`'s candidates, which must not slide nearer to the
-    object a grasp comes back to than the plan they straighten)."""
+    contact, but not slide along it (its mesh would sweep through what the sphere only touches)."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
@@ -571,12 +577,6 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
                   if boundary_slope > 0 else None)                   # (B, M, S) from each end's centres
         tau = _tolerance(env, {k: obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}, margin,
                          boundary_depth, boundary_fade, motion, boundary_slope)
-        ref_centers = None
-        if reference is not None:
-            ref_centers = problem.robot.sphere_centers(dense_states(problem, reference.to(mean), points)[:, 1:-1, :n])
-            floor = torch.minimum(obstacle.signed_distance_from_centers(ref_centers),
-                                  torch.as_tensor(margin).to(env).expand(env.shape[-1:]))
-            tau = torch.maximum(tau, floor - 1e-9)
         ok = (env >= tau).flatten(1).all(-1)
         clear = env.flatten(1).amin(-1) if env.shape[-1] else env.new_full((B,), float("inf"))
         viol = torch.zeros_like(clear)
@@ -592,9 +592,6 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
                 margin_p = self_factor.row_margins(self_clearance, exact_clearance, pair)
                 tau_p = _tolerance(pair, {k: self_factor.signed_distance_from_centers(c) for k, c in ends_c.items()},
                                    margin_p, boundary_depth, boundary_fade)
-                if ref_centers is not None:
-                    floor_p = torch.minimum(self_factor.signed_distance_from_centers(ref_centers), margin_p)
-                    tau_p = torch.maximum(tau_p, floor_p - 1e-9)
                 ok = ok & (pair >= tau_p).flatten(1).all(-1)
                 selfc = pair.flatten(1).amin(-1)
             else:
@@ -603,11 +600,11 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     return CheckBatch(clear, viol, selfc, passed)
 
 
-def _strategy_check(problem, mean: torch.Tensor, st: Strategy, reference: torch.Tensor | None = None) -> CheckBatch:
+def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:
     """:func:`own_check` with the strategy's settings (what every stage of :func:`plan_with_defaults` runs)."""
     return own_check(problem, mean, st.check_points, st.limit_tol, st.check_margin, st.boundary_depth,
                      st.boundary_fade, st.check_clearance, st.check_self_clearance, st.check_exact_clearance,
-                     st.boundary_slope, reference)
+                     st.boundary_slope)
 
 
 def with_interpolation(problem, k: int):
@@ -902,22 +899,29 @@ def _refine(run, problem, planner, st, T_end, res, b):
     return None
 
 
+def _straighten_strategy(st: Strategy) -> Strategy:
+    """The strategy whose own check the straightening's candidates must pass: ``st`` with
+    ``boundary_slope`` at least ``st.straighten_slope``, so that near a tight end a sphere may
+    leave its contact but not slide along it."""
+    return replace(st, boundary_slope=max(st.boundary_slope, st.straighten_slope))
+
+
 def _straighten(run, problem, planner, st, res, b):
     """The straightening (``st.straighten`` = n candidates) of row b of the stage result ``res``,
     the plan to be handed out: μ + s (m − μ), m = ``problem.prior_mean()``, s = 1, (n − 1)/n, …,
-    1/n, own-checked (no nearer than μ where the tolerance near a tight end lets μ come nearer than
-    the margin: ``own_check``'s ``reference``): s = 1 first, the others in one batch when it fails. Returns (result, check)
-    of one row, the largest s that passes, with row b's precision ("straighten" stage), or None
-    when none passes (no stage)."""
+    1/n, own-checked with :func:`_straighten_strategy`: s = 1 first, the others in one batch
+    when it fails. Returns (result, check) of one row, the largest s that passes, with row b's
+    precision ("straighten" stage), or None when none passes (no stage)."""
     mu = res.mean[b]
     n = st.straighten
     s = torch.arange(n, 0, -1, dtype=mu.dtype, device=mu.device) / n                        # (n,)
     cand = mu + s[:, None, None] * (problem.prior_mean(1)[0].to(mu) - mu)                    # (n, N, D)
+    sst = _straighten_strategy(st)
     k, check = None, None
     for part in (slice(0, 1), slice(1, n)):           # most plans that the straight path clears stop here
         if part.start >= n:
             break
-        c = _strategy_check(problem, cand[part], st, reference=mu[None])
+        c = _strategy_check(problem, cand[part], sst)
         if bool(c.passed.any()):
             i = int(torch.nonzero(c.passed)[0])
             k, check = part.start + i, CheckBatch(*(None if t is None else t[i:i + 1] for t in c))
