@@ -501,3 +501,28 @@ def test_a_row_belongs_to_the_last_stage_that_kept_it_and_the_cli_says_what_was_
     assert rep.stage_of(8) is None
     text = _stages_text(SimpleNamespace(report=rep))
     assert "plan 0 (14 it, 0 of 4 passing)" in text and "map path (none passing, not kept)" in text
+
+
+def test_the_plan_handed_out_is_set_onto_the_joint_limits_it_leaves_within_the_tolerance():
+    """MoveIt's enforceBounds: a mean whose goal state is 5e-4 rad past an upper limit (the own
+    check's tolerance is 1e-3) has that joint set onto the limit and its row marked moved; a row
+    2e-3 rad past it (a plan the own check refuses) and a row inside the limits are left as they
+    are, velocities untouched; a plan to a goal on a limit ends inside the limits."""
+    wam = tg.robots.load("wam")
+    lo, hi = wam.joint_limits
+    goal = [float(hi[0]), 0.5, 0.0, 1.0, 0.0, 0.0, 0.0]
+    p = wam_far_from_everything(goal)
+    line = p.straight_line(1)[0]
+    means = line.expand(3, -1, -1).clone()
+    means[0, -1, 0] = hi[0] + 5e-4
+    means[1, -1, 0] = hi[0] + 2e-3
+    means[:, -1, 7] = 0.3                                              # a velocity, never clamped
+    out, moved = tgd._onto_limits(p, means, 1e-3)
+    assert moved.tolist() == [True, False, False]
+    assert float(out[0, -1, 0]) == float(hi[0]) and float(out[1, -1, 0]) == float(hi[0]) + 2e-3
+    torch.testing.assert_close(out[2], means[2], rtol=0, atol=0)
+    torch.testing.assert_close(out[..., 7:], means[..., 7:], rtol=0, atol=0)
+    torch.testing.assert_close(out[0, :-1], means[0, :-1], rtol=0, atol=0)
+    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0))
+    q = r.mean[r.report.best_index, :, :7]
+    assert r.report.passed and bool((q <= hi.to(q)).all()) and bool((q >= lo.to(q)).all())

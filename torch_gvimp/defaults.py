@@ -52,7 +52,10 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    check passes (near a tight end leaving the contact, not sliding along it: ``straighten_slope``),
    trying ``straighten`` steps of that segment (the whole way first, then the others in one
    batch); the obstacle hinge's ε keeps GVI-MP's mean bent away from walls that the straight path
-   clears.
+   clears;
+9. the mean handed out is set onto the joint limits wherever it leaves them by at most
+   ``limit_tol`` (MoveIt's enforceBounds; a plan to a goal on a limit otherwise ends a few 1e-6 rad
+   past it), and the row handed out is own-checked again when that moved it.
 
 Steps 3–5 run only when needed, so a typical plan costs one batched solve; no step starts after
 ``time_budget`` seconds, and a running step stops at the end of the iteration that crosses it. A
@@ -807,12 +810,37 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
             best = offset
     out = _concat([r[0] for r in rounds]) if len(rounds) > 1 else last
     out.problem = last.problem
+    checks = [c for r in rounds for c in r[1].rows()]
+    out.mean, moved = _onto_limits(problem, out.mean, st.limit_tol)
+    if bool(moved[best]):               # the row handed out is checked as it is handed out
+        checks[best] = _strategy_check(problem, out.mean[best:best + 1], st).rows()[0]
+        passed = passed and bool(checks[best].passed)
     out.iterations = sum(s.iterations for s in stages if s.stage.startswith(("plan", "polish", "refine")))
     out.wall_time = time.perf_counter() - t0
     out.settings = dict(last.settings)
-    out.report = PlanReport(best_index=best, passed=passed, checks=tuple(c for r in rounds for c in r[1].rows()),
+    out.report = PlanReport(best_index=best, passed=passed, checks=tuple(checks),
                             stages=tuple(stages), strategy=asdict(st), boundary_clear=boundary_clear)
     return out
+
+
+def _onto_limits(problem, mean: torch.Tensor, tol: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """MoveIt's enforceBounds on means (B, N, D): every joint position at most ``tol`` outside
+    its limits is set onto the limit (the own check tolerates ``tol``; the soft goal factor leaves
+    a plan to a goal on a limit a few 1e-6 rad past it, and a controller refuses that). Positions
+    further out are left as they are (that plan failed the own check). Returns (means, moved (B,)
+    bool: which rows changed)."""
+    limits = getattr(problem.robot, "joint_limits", None)
+    if limits is None:
+        return mean, torch.zeros(mean.shape[0], dtype=torch.bool, device=mean.device)
+    n = problem.dof
+    lo, hi = (torch.as_tensor(t).to(mean) for t in limits)
+    q = mean[..., :n]
+    near = (q >= lo - tol) & (q <= hi + tol)
+    onto = torch.where(near, torch.minimum(torch.maximum(q, lo), hi), q)
+    moved = (onto != q).flatten(1).any(-1)
+    if not bool(moved.any()):
+        return mean, moved
+    return torch.cat([onto, mean[..., n:]], -1), moved
 
 
 def warm_up(problem, strategy: Strategy | dict | None = None, planner: GVIPlanner | None = None) -> float:
