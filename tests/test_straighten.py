@@ -138,3 +138,55 @@ def test_the_straight_path_may_leave_a_tight_goal_but_not_slide_along_its_contac
     assert float(smoothness(p, r.mean[k:])) < float(smoothness(p, plain.mean[b:b + 1]))
     with pytest.raises(tg.checks.SettingError, match="straighten_slope"):
         tgd.Strategy(straighten_slope=-0.1)
+
+
+def _tight_goal_problem(start_x: float, start_y: float = 4.0):
+    """A point robot (radius 0.5) to a goal 1 cm into the wall x ≤ 0.5 (tolerated), from (start_x,
+    start_y): the straight path leaves the goal's contact at the slope (start_x − 0.99) / its length."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        robot = tg.PointRobot(dim=2, radius=0.5)
+        return tg.Problem(robot, tg.SDFGrid.from_boxes(WALL, WALL_S, origin=(-8, -8), shape=(321, 321), cell_size=0.05),
+                          torch.tensor([start_x, start_y], dtype=torch.float64),
+                          torch.tensor([0.99, 0.0], dtype=torch.float64), **tgd.problem_defaults(robot))
+
+
+@pytest.mark.parametrize("a, kept", [(0.1, 0.05), (0.25, 0.15), (0.5, 0.3), (1.5, 0.5)])
+def test_the_slope_a_mean_keeps_is_the_largest_step_below_its_slope_off_the_contact(a, kept):
+    """The straight path from (0.99 + 4a, 4) leaves the goal's contact by a/√(1 + a²) per unit it
+    moves (0.0995, 0.243, 0.447, 0.832): of straighten_slope × (1, 0.6, 0.3, 0.1) = 0.5, 0.3, 0.15,
+    0.05 it keeps the largest below that, passing the own check at that slope and failing above."""
+    p = _tight_goal_problem(0.99 + 4 * a)
+    st = tgd._strategy(p, dict(PLAIN, straighten=8))
+    m = p.prior_mean()
+    assert tgd.SLOPE_STEPS == (1.0, 0.6, 0.3, 0.1) and st.straighten_slope == 0.5
+    assert tgd._kept_slope(p, m[0], st) == pytest.approx(kept)
+    assert bool(tgd._strategy_check(p, m, tgd._straighten_strategy(st, kept)).passed[0])
+    above = [k for k in (0.05, 0.15, 0.3, 0.5) if k > kept + 1e-9]
+    assert not any(bool(tgd._strategy_check(p, m, tgd._straighten_strategy(st, k)).passed[0]) for k in above)
+
+
+def test_a_plan_that_leaves_its_goal_at_a_slope_may_be_straightened_to_a_path_that_keeps_it():
+    """The plan μ (given as the initial mean, 0 iterations) is the straight path with a bump away
+    from the wall in the middle; near the goal it is the straight path, which leaves the contact
+    at slope 0.243 (keeps 0.15, below straighten_slope 0.5). Checked at 0.5, as before session 16,
+    the straight path fails and no candidate passes; checked at the slope μ keeps, the straight
+    path passes and is handed out."""
+    p = _tight_goal_problem(1.99)
+    m = p.prior_mean()[0]
+    s = torch.linspace(0, 1, p.n_states, dtype=m.dtype)
+    mu = m.clone()
+    mu[:, 0] += torch.sin(torch.pi * s) ** 6                                   # 1 m off the wall at mid-way
+    mu[:, 2] += 6 * torch.sin(torch.pi * s) ** 5 * torch.cos(torch.pi * s) * torch.pi / p.total_time
+    st = tgd._strategy(p, dict(PLAIN, straighten=4))
+    assert bool(tgd._strategy_check(p, mu[None], st).passed[0])
+    assert tgd._kept_slope(p, mu, st) == pytest.approx(0.15)
+    sc = torch.arange(4, 0, -1, dtype=mu.dtype) / 4
+    cand = mu + sc[:, None, None] * (m - mu)
+    assert not bool(tgd._strategy_check(p, cand, tgd._straighten_strategy(st)).passed.any())
+    r = tgd.plan_with_defaults(p, planner=tg.GVIPlanner(iterations=0), init_mean=mu[None],
+                               strategy=dict(PLAIN, straighten=4, seeds=1))
+    assert [x.stage for x in r.report.stages] == ["plan 0", "straighten"]
+    assert torch.equal(r.mean[0], mu) and r.report.passed and r.report.best_index == 1
+    torch.testing.assert_close(r.mean[1], m)
+    assert float(smoothness(p, r.mean[1:])) < float(smoothness(p, mu[None]))

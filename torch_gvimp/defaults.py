@@ -49,7 +49,8 @@ table of defaults per kind; :func:`layers` says how a shipped scene's suggestion
    passes the own check too, else the unrefined one;
 8. a plan that passed is straightened when ``straighten`` > 0 (the 3-D arms' default): its mean
    moves toward the GP prior's mean (the smoothest trajectory between the ends) as far as the own
-   check passes (near a tight end leaving the contact, not sliding along it: ``straighten_slope``),
+   check passes (near a tight end leaving the contact as steeply as the plan does, not sliding
+   along it: ``straighten_slope``),
    trying ``straighten`` steps of that segment (the whole way first, then the others in one
    batch); the obstacle hinge's ε keeps GVI-MP's mean bent away from walls that the straight path
    clears;
@@ -183,17 +184,20 @@ class Strategy:
             has passed the own check (0: none). The mean μ moves toward the GP prior's mean m (the
             smoothest trajectory between the ends, :meth:`~torch_gvimp.Problem.prior_mean`), to
             μ + s (m − μ) for s = 1, (n − 1)/n, …, 1/n: the largest s whose mean passes the own
-            check with ``boundary_slope`` at least ``straighten_slope`` is handed out, with the
-            plan's precision, else the plan itself. ∫‖q̈‖² is convex in the mean and least at m,
+            check near tight ends at the slope μ keeps (``straighten_slope``) is handed out, with
+            the plan's precision, else the plan itself. ∫‖q̈‖² is convex in the mean and least at m,
             so the mean handed out is at least as smooth as the plan; the obstacle hinge's ε keeps
             GVI-MP's mean bent away from walls that the straight path clears (the own check still
             asks its full clearance of every state).
-        straighten_slope: the ``boundary_slope`` (at least) of the own check of the
-            straightening's candidates: near a tight end a sphere may leave its contact but not
-            slide along it. The plan GVI-MP found approaches a grasp the way its factors led it;
-            the straight path may approach it sideways, and with the plain tolerance it slid the
-            hand through the object (4 of tuning seed 4343's 640 plans refused on the meshes,
-            session 14; none with 0.5, session 15).
+        straighten_slope: the most ``boundary_slope`` the own check of the straightening's
+            candidates asks: near a tight end a sphere may leave its contact but not slide along
+            it. A candidate must leave the end as steeply as the plan μ it straightens does: at
+            the largest of ``straighten_slope`` × (1, 0.6, 0.3, 0.1) at which μ itself passes
+            (else the smallest; ``defaults._kept_slope``). The plan GVI-MP found approaches a
+            grasp the way its factors led it; the straight path may approach it sideways, and
+            with the plain tolerance it slid the hand through the object (4 of tuning seed
+            4343's 640 plans refused on the meshes, session 14; none at 0.5, session 15, nor at
+            the slope μ keeps, session 16).
         time_budget: seconds after which no further stage starts and a running one stops at the
             end of its current iteration (each solve gets ``time_limit`` = what is left; 0: no
             budget). The global search gets at most what is left of it.
@@ -382,7 +386,10 @@ KINDS = {
         # seed 4343's 640 plans refused on the meshes); held to the plan's own distances near a tight
         # end it was kept on 3 of 314 UR5 plans. With the slope (session 15, candidates judged on the
         # meshes): seed 4343 and 31337's box and shelves, no refusal; the box's plans the straight
-        # cubic on 59 of 60 (OMPL's simplified path there is the straight line, nothing is smoother)
+        # cubic on 59 of 60 (OMPL's simplified path there is the straight line, nothing is smoother).
+        # Checked at the slope the plan keeps (session 16, the same problems, each straightened
+        # candidate judged on the meshes): 364 of 654 passing plans straightened (265 at 0.5), none
+        # refused; the 4 slides of session 14 all fail the slope their plans keep
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_before_plan=True,
                           global_after_map=True, global_path_before_polish=True,
                           map_gn_iterations=20,
@@ -500,10 +507,12 @@ def _tolerance(per: torch.Tensor, ends: dict, margin, depth: float, fade: float,
     (support and interpolated, the ends left out) and K spheres or pairs, with each end's own
     distances ``ends[name]`` (B or 1, K): ``margin`` (a float, or (K,) one per sphere or pair),
     lowered near a tolerated tight end, per sphere (see :func:`own_check`). With ``motion``
-    (end name → (B, M, K) how far each sphere is from where it is at that end) and ``slope`` > 0,
-    the lowered τ is at least the end's distance + ``slope`` × that displacement."""
+    (end name → (B, M, K) how far each sphere is from where it is at that end) and ``slope`` > 0
+    (a float, or (B,) one per mean), the lowered τ is at least the end's distance + ``slope`` ×
+    that displacement."""
     margin = torch.as_tensor(margin, dtype=per.dtype, device=per.device)
     tau = margin.expand(per.shape).clone()
+    k = torch.as_tensor(slope, dtype=per.dtype, device=per.device).reshape(-1, 1, 1)     # (1 or B, 1, 1)
     if depth <= 0 or per.shape[-1] == 0:
         return tau
     M = per.shape[1]
@@ -515,8 +524,8 @@ def _tolerance(per: torch.Tensor, ends: dict, margin, depth: float, fade: float,
         # from rest an arm leaves a configuration with the square of the time: so does the tolerance
         ramp = (dist / fade).clamp(max=1.0).square()[None, :, None] if fade > 0 else torch.ones_like(dist)[None, :, None]
         tau_e = ce - 1e-4 + (margin - ce + 1e-4) * ramp
-        if motion is not None and slope > 0:       # leave the contact, do not slide along it
-            tau_e = torch.maximum(tau_e, ce - 1e-4 + slope * motion[name])
+        if motion is not None and bool((k > 0).any()):       # leave the contact, do not slide along it
+            tau_e = torch.maximum(tau_e, ce - 1e-4 + k * motion[name])
         tau = torch.where(tight, torch.minimum(tau, tau_e), tau)
     return tau
 
@@ -562,9 +571,10 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
     sphere may come nearer than it is at that end, spheres clear at the end must keep the full
     margin, and the tolerance is gone after ``boundary_fade`` of the duration. The same holds for
     self-collision pairs in contact at an end. ``boundary_depth`` = 0: no tolerance. With
-    ``boundary_slope`` k > 0, a sphere tolerated near an end that is δ_j(s) from where it is at
-    that end must also clear the scene by c_e,j − 1e-4 + k·δ_j(s) (up to m): it may leave its
-    contact, but not slide along it (its mesh would sweep through what the sphere only touches)."""
+    ``boundary_slope`` k > 0 (a float, or (B,) one per mean), a sphere tolerated near an end that
+    is δ_j(s) from where it is at that end must also clear the scene by c_e,j − 1e-4 + k·δ_j(s)
+    (up to m): it may leave its contact, but not slide along it (its mesh would sweep through what
+    the sphere only touches)."""
     with torch.no_grad():
         x = dense_states(problem, mean, points)[:, 1:-1]
         q = x[..., : problem.dof]
@@ -577,7 +587,7 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         ends_c = {name: problem.robot.sphere_centers(v.to(q)) for name, v in ends_q.items()}
         margin = sphere_margins(problem.robot, clearance, env) + margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
         motion = ({k: (centers - c.to(centers)[:, None]).norm(dim=-1) for k, c in ends_c.items()}
-                  if boundary_slope > 0 else None)                   # (B, M, S) from each end's centres
+                  if bool((torch.as_tensor(boundary_slope) > 0).any()) else None)   # (B, M, S) from each end's centres
         tau = _tolerance(env, {k: obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}, margin,
                          boundary_depth, boundary_fade, motion, boundary_slope)
         ok = (env >= tau).flatten(1).all(-1)
@@ -927,33 +937,54 @@ def _refine(run, problem, planner, st, T_end, res, b):
     return None
 
 
-def _straighten_strategy(st: Strategy) -> Strategy:
+#: the slopes, as fractions of ``Strategy.straighten_slope``, that :func:`_kept_slope` tells apart
+SLOPE_STEPS = (1.0, 0.6, 0.3, 0.1)
+
+
+def _kept_slope(problem, mean: torch.Tensor, st: Strategy) -> float:
+    """The ``boundary_slope`` that the straightening's candidates of ``mean`` (N, D) are checked
+    with: the largest of ``st.straighten_slope`` × :data:`SLOPE_STEPS` at which ``mean`` itself
+    passes the own check, else the smallest of them. A candidate may leave a tight end no less
+    steeply than the plan it straightens does (or than ``straighten_slope``, when the plan leaves
+    more steeply): it must not slide along a contact more than that plan, and never slide flat."""
+    ks = torch.tensor([st.straighten_slope * f for f in SLOPE_STEPS], dtype=mean.dtype, device=mean.device)
+    ok = own_check(problem, mean.expand(len(ks), *mean.shape), st.check_points, st.limit_tol, st.check_margin,
+                   st.boundary_depth, st.boundary_fade, st.check_clearance, st.check_self_clearance,
+                   st.check_exact_clearance, torch.maximum(ks, ks.new_tensor(st.boundary_slope))).passed
+    return float(ks[int(torch.nonzero(ok)[0])] if bool(ok.any()) else ks[-1])
+
+
+def _straighten_strategy(st: Strategy, slope: float | None = None) -> Strategy:
     """The strategy whose own check the straightening's candidates must pass: ``st`` with
-    ``boundary_slope`` at least ``st.straighten_slope``, so that near a tight end a sphere may
-    leave its contact but not slide along it."""
-    return replace(st, boundary_slope=max(st.boundary_slope, st.straighten_slope))
+    ``boundary_slope`` at least ``slope`` (default ``st.straighten_slope``; :func:`_kept_slope`),
+    so that near a tight end a sphere may leave its contact but not slide along it."""
+    return replace(st, boundary_slope=max(st.boundary_slope, st.straighten_slope if slope is None else slope))
 
 
 def _straighten(run, problem, planner, st, res, b):
     """The straightening (``st.straighten`` = n candidates) of row b of the stage result ``res``,
     the plan to be handed out: μ + s (m − μ), m = ``problem.prior_mean()``, s = 1, (n − 1)/n, …,
-    1/n, own-checked with :func:`_straighten_strategy`: s = 1 first, the others in one batch
-    when it fails. Returns (result, check) of one row, the largest s that passes, with row b's
-    precision ("straighten" stage), or None when none passes (no stage)."""
+    1/n. s = 1 is own-checked first with :func:`_straighten_strategy` (most plans that the
+    straight path clears stop here); when it fails, the candidates are checked in one batch with
+    the slope μ keeps (:func:`_kept_slope`; s = 1 again when that is below ``straighten_slope``).
+    Returns (result, check) of one row, the largest s that passes, with row b's precision
+    ("straighten" stage), or None when none passes (no stage)."""
     mu = res.mean[b]
     n = st.straighten
     s = torch.arange(n, 0, -1, dtype=mu.dtype, device=mu.device) / n                        # (n,)
     cand = mu + s[:, None, None] * (problem.prior_mean(1)[0].to(mu) - mu)                    # (n, N, D)
-    sst = _straighten_strategy(st)
     k, check = None, None
-    for part in (slice(0, 1), slice(1, n)):           # most plans that the straight path clears stop here
-        if part.start >= n:
-            break
-        c = _strategy_check(problem, cand[part], sst)
-        if bool(c.passed.any()):
-            i = int(torch.nonzero(c.passed)[0])
-            k, check = part.start + i, CheckBatch(*(None if t is None else t[i:i + 1] for t in c))
-            break
+    c = _strategy_check(problem, cand[:1], _straighten_strategy(st))
+    if bool(c.passed[0]):
+        k, check = 0, c
+    else:
+        slope = _kept_slope(problem, mu, st)
+        part = slice(1 if slope >= st.straighten_slope else 0, n)
+        if part.start < n:
+            c = _strategy_check(problem, cand[part], _straighten_strategy(st, slope))
+            if bool(c.passed.any()):
+                i = int(torch.nonzero(c.passed)[0])
+                k, check = part.start + i, CheckBatch(*(None if t is None else t[i:i + 1] for t in c))
     if k is None:
         return None
     as_is = _replace(planner, float(res.temperature), 0)          # costs at the plan's own ε and T
