@@ -384,6 +384,45 @@ def summary_of(records: list, robots, families, methods) -> dict:
     return out
 
 
+def paired_smoothness(records: list, robots, families, method: str = "gvi", peer: str = "ompl") -> dict:
+    """{robot: {family: row}} over the problems that both ``method`` and ``peer`` solved (env+self):
+    row = {"both": n, "median": ``method``'s median ∫‖q̈‖², "peer_median": the peer's, "ratio_median":
+    the median per-problem ratio, "smoother": on how many ``method`` is the smoother,
+    "peer_straight": on how many the peer's path is the straight line (2 waypoints)}. The per-family
+    medians of the main table are over each planner's own successes, which differ; this compares
+    the same problems."""
+    by = {(r["robot"], r["family"], r["index"], r["method"]): r for r in records}
+    out = {}
+    for robot in robots:
+        for fam in families:
+            pairs = [(r, by[(robot, fam, i, peer)]) for (rb, f, i, m), r in by.items()
+                     if rb == robot and f == fam and m == method and (robot, fam, i, peer) in by]
+            pairs = [(a, b) for a, b in pairs if a.get("env_self") and b.get("env_self")]
+            if not pairs:
+                continue
+            mine, theirs = [a["smoothness"] for a, _ in pairs], [b["smoothness"] for _, b in pairs]
+            out.setdefault(robot, {})[fam] = {
+                "both": len(pairs), "median": statistics.median(mine), "peer_median": statistics.median(theirs),
+                "ratio_median": statistics.median(x / y for x, y in zip(mine, theirs)),
+                "smoother": sum(x < y for x, y in zip(mine, theirs)),
+                "peer_straight": sum(b.get("waypoints") == 2 for _, b in pairs)}
+    return out
+
+
+def paired_markdown(paired: dict, method: str = "gvi", peer: str = "ompl") -> str:
+    """The table of :func:`paired_smoothness` (empty when no problem was solved by both)."""
+    if not paired:
+        return ""
+    lines = [f"### Smoothness ∫‖q̈‖² on the problems both {method} and {peer} solved", "",
+             f"| robot | family | both solved | {method} median | {peer} median | median ratio per problem | "
+             f"{method} smoother | {peer}'s path the straight line |", "|---|---|---|---|---|---|---|---|"]
+    for robot, fams in paired.items():
+        for fam, r in fams.items():
+            lines.append(f"| {robot} | {fam} | {r['both']} | {r['median']:.3g} | {r['peer_median']:.3g} | "
+                         f"{r['ratio_median']:.3f} | {r['smoother']} | {r['peer_straight']} |")
+    return "\n".join(lines) + "\n"
+
+
 def failure_line(records: list, method: str = "gvi") -> str:
     """How the method's failures went: how many, how long they took, and how many plans the
     planner handed out as passing its own check that the mesh judge refused."""
@@ -411,6 +450,8 @@ def tables_from(paths, out: Path | None = None, log=print) -> str:
     methods = [m for m in METHODS if any(x["method"] == m for x in records)]
     text = markdown(summary_of(records, robots, fams, methods), {})
     text += "\n" + "\n".join("- " + failure_line(records, m) for m in methods if m != "ompl") + "\n"
+    paired = paired_markdown(paired_smoothness(records, robots, fams))
+    text += ("\n" + paired) if paired else ""
     if out is not None:
         Path(out).write_text(text)
     log(text)
@@ -498,6 +539,8 @@ def run(args, log=print) -> dict:
     table = (f"GVI-MP and GPMP2 see the scene as {seen} (scene_to_planner; the time includes building it). OMPL's validity "
              "checker is the mesh judge. Smoothness: GP mean / OMPL's path timed by a clamped spline, at "
              f"the same duration. Seed {args.seed}.\n\n" + markdown(summary, notes))
+    paired = paired_markdown(paired_smoothness(records, args.robots, args.families))
+    table += ("\n" + paired) if paired else ""
     settings = {k: v for k, v in vars(args).items()}
     (out_dir / "results.json").write_text(json.dumps({"settings": settings, "summary": summary, "notes": notes,
                                                       "records": records}, default=float))

@@ -185,6 +185,22 @@ def self_clearance(judge, mean: torch.Tensor, total_time: float, points: int = 1
     return judge.clearance(x[..., : judge.rows]).amin(-1)
 
 
+def ends_self_clearance(judge, start: torch.Tensor, goal: torch.Tensor) -> float:
+    """The smallest judged sphere-pair clearance of the start (n,) and the goal (n,) themselves
+    (+inf without pairs). A uniformly drawn end may be in sphere self-contact already: a plan that
+    leaves it is in that contact too, however it moves, so :func:`summarise` also counts the plans
+    that come no nearer than their ends."""
+    if judge is None:
+        return math.inf
+    q = torch.stack([torch.as_tensor(start, dtype=torch.float64), torch.as_tensor(goal, dtype=torch.float64)])
+    return float(judge.clearance(q[None, :, : judge.rows]).min())
+
+
+#: how far (m) a plan's interior may come nearer than its ends before it counts as deeper (the own
+#: check's own slack at a tolerated end)
+ENDS_SELF_TOL = 1e-4
+
+
 # ---------------------------------------------------------------------------------------------
 # planners
 # ---------------------------------------------------------------------------------------------
@@ -247,6 +263,10 @@ def summarise(records):
             "plans_median": statistics.median(r["plans"] for r in records) if records else 0,
             "clearance_median": statistics.median(clears) if clears else float("nan"),
             "self_collision_free": sum(r.get("self_clearance", math.inf) >= 0 for r in records),
+            "self_no_deeper_than_ends": sum(r.get("self_clearance", math.inf)
+                                            >= min(0.0, r.get("ends_self_clearance", math.inf)) - ENDS_SELF_TOL
+                                            for r in records),
+            "ends_in_self_contact": sum(r.get("ends_self_clearance", math.inf) < 0 for r in records),
             "ends_off": sum(r.get("ends_ok") is False for r in records),
             "end_error_max": max([r.get("end_error", 0.0) for r in records] or [0.0]),
             "worst_penetration": max([max(0.0, -c) for c in clears] or [0.0])}
@@ -299,6 +319,7 @@ def run(robot_name="wam", scene_name="wam_desk", problems=100, seed=0, seeds=Non
     t_all = time.perf_counter()
     for i, (start, goal) in enumerate(pairs):
         problem = make_problem(robot, scene, start, goal, dtype, problem_kw)
+        ends_self = ends_self_clearance(judge_self, start, goal)
         gen_seed = 1000 * int(seed) + i
         row = []
         for m in methods:
@@ -310,6 +331,7 @@ def run(robot_name="wam", scene_name="wam_desk", problems=100, seed=0, seeds=Non
             v = check_plans(robot, scene.boxes, mean, problem.total_time, points=check_points, limit_tol=limit_tol,
                             start=start, goal=goal, ends_tol=None if tgd.robot_kind(robot) == "point" else ENDS_TOL)
             v["self_clearance"] = self_clearance(judge_self, mean, problem.total_time, check_points)
+            v["ends_self_clearance"] = torch.tensor([ends_self], dtype=torch.float64)
             rec = {"problem": i, "method": m, "seeds": k, "wall_s": wall, "cpu_s": cpu, "own_collision_free": own,
                    "plans": int(res.mean.shape[0]), "iterations": int(res.iterations),
                    **{key: (bool(t[0]) if t.dtype == torch.bool else float(t[0])) for key, t in v.items()}}
@@ -453,7 +475,9 @@ def main(argv=None) -> dict:
           f"{args.dtype}, {torch.get_num_threads()} thread(s), load average {out['settings']['machine']['load_average_1min']:.1f}")
     print(format_table(out["summary"], K))
     print("self-collision free (judged pairs, interior states): "
-          + ", ".join(f"{m} {row['self_collision_free']}/{row['problems']}" for m, row in out["summary"].items()))
+          + ", ".join(f"{m} {row['self_collision_free']}/{row['problems']}, no nearer than its own start and goal "
+                      f"{row['self_no_deeper_than_ends']}/{row['problems']}" for m, row in out["summary"].items())
+          + f" (start or goal in sphere self-contact itself: {next(iter(out['summary'].values()))['ends_in_self_contact']})")
     print(f"ends more than {ENDS_TOL} rad off the start or goal (failures; not judged for point robots): "
           + ", ".join(f"{m} {row['ends_off']} (largest {row['end_error_max']:.1e} rad)" for m, row in out["summary"].items()))
     path = args.json or f"success_rate_{args.robot}_{args.seed}.json"

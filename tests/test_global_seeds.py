@@ -310,8 +310,11 @@ def test_wam_shelf_rrt_seed_then_gvi_gives_a_clear_plan(wam_shelf):
     exact = lambda x: (box_signed_distance(robot.sphere_centers(tgd.dense_states(p, x, 10)[:, 1:-1, :7]), *boxes)
                        - robot.sphere_radii(x)).amin(-1).flatten(1).amin(-1)
     assert float(exact(m[:1]).min()) > 0                    # the RRT mean itself is clear
-    # the library's plan, whose global round starts from such means
-    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(time_budget=0))
+    # the library's plan, whose global round starts from such means; the RRT gets 30 s, not the
+    # default 1 s, so that the outcome does not hang on how busy the machine is (a cold first run
+    # on a fresh CI machine once ran out of the 1 s)
+    r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0),
+                               strategy=dict(time_budget=0, global_budget=30.0))
     best = r.mean[r.report.best_index][None]
     assert r.report.passed, r.report.checks
     assert float(p.self_clearance(best)[0]) >= 0                 # clear of the arm itself too

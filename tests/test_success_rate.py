@@ -141,3 +141,27 @@ def test_tiny_benchmark_run_produces_the_table(sr, tmp_path, capsys):
     for r in saved["records"]:
         assert r["success"] == (r["clearance"] >= 0 and r["in_limits"])  # a failure is never a success
         assert "end_error" in r and "ends_ok" not in r                     # point robots: reported, not judged
+
+
+def test_self_contact_is_counted_against_the_plans_own_ends(sr, wam_desk):
+    """A plan whose start or goal is itself in sphere self-contact (the WAM's elbow folded to 2.8 rad)
+    cannot be self-collision free, however it moves: summarise counts the plans that come no nearer
+    than their own ends apart, within ENDS_SELF_TOL."""
+    _, robot = wam_desk
+    judge = sr.self_judge(robot)
+    q0 = torch.zeros(7, dtype=torch.float64)
+    folded = q0.clone()
+    folded[3] = 2.8
+    clear = float(judge.clearance(q0[None, None]).min())
+    assert clear > 0 and sr.ends_self_clearance(judge, q0, q0) == pytest.approx(clear)
+    contact = sr.ends_self_clearance(judge, q0, folded)
+    assert contact < -0.05 and contact == pytest.approx(float(judge.clearance(folded[None, None]).min()))
+    assert sr.ends_self_clearance(None, q0, folded) == float("inf")
+    base = dict(success=True, wall_s=0.1, cpu_s=0.1, clearance=0.01, collision_free=True, own_collision_free=True,
+                plans=1)
+    cases = [(0.01, clear), (contact, contact), (contact - 0.5 * sr.ENDS_SELF_TOL, contact),
+             (contact - 0.01, contact), (-0.002, clear)]
+    row = sr.summarise([dict(base, self_clearance=s, ends_self_clearance=e) for s, e in cases])
+    assert row["self_collision_free"] == 1
+    assert row["self_no_deeper_than_ends"] == 3          # the free one and the two at their end's contact
+    assert row["ends_in_self_contact"] == 3
