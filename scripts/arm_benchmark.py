@@ -60,7 +60,8 @@ Output: ``<out>/results.json`` (settings, every problem's record per method, wit
 GVI-MP/GPMP2 ``mean`` (N, 2n) and ``dt``, OMPL ``path`` (waypoints); GVI-MP's ``stages``, one
 ``[name, seconds, iterations, passed]`` per stage of ``plan_with_defaults`` that ran) and
 ``<out>/table.md`` (per robot, family and method: success env / env+self / env+self reported, OMPL's at 1 s and 5 s,
-median and p90 time, median path length and smoothness over the successful plans), and
+median and p90 time, median path length and smoothness over the successful plans; then, where
+GVI-MP and OMPL both ran, the smoothness on the problems both solved, :func:`paired_smoothness`), and
 ``<out>/records.jsonl`` (one record per line, written as the run goes, so an interrupted run keeps
 what it measured). ``--tables-from RECORDS...`` writes one table from the records of runs made in
 pieces (e.g. OMPL and the GP planners run apart on the same ``problems.json``). Wall times depend
@@ -384,13 +385,19 @@ def summary_of(records: list, robots, families, methods) -> dict:
     return out
 
 
+#: relative difference in ∫‖q̈‖² below which two plans of one problem count as equally smooth
+PAIR_TIE = 1e-3
+
+
 def paired_smoothness(records: list, robots, families, method: str = "gvi", peer: str = "ompl") -> dict:
     """{robot: {family: row}} over the problems that both ``method`` and ``peer`` solved (env+self):
     row = {"both": n, "median": ``method``'s median ∫‖q̈‖², "peer_median": the peer's, "ratio_median":
-    the median per-problem ratio, "smoother": on how many ``method`` is the smoother,
-    "peer_straight": on how many the peer's path is the straight line (2 waypoints)}. The per-family
-    medians of the main table are over each planner's own successes, which differ; this compares
-    the same problems."""
+    the median per-problem ratio, "smoother" / "tie" / "rougher": on how many ``method``'s ratio
+    is below 1 − ``PAIR_TIE``, within it, above 1 + ``PAIR_TIE``, "peer_straight": on how many
+    the peer's path is the straight line (2 waypoints)}. The per-family medians of the main table
+    are over each planner's own successes, which differ; this compares the same problems. The
+    tie band keeps a float32 mean on the straight line from counting as smoother or rougher than
+    the peer's float64 line."""
     by = {(r["robot"], r["family"], r["index"], r["method"]): r for r in records}
     out = {}
     for robot in robots:
@@ -404,7 +411,9 @@ def paired_smoothness(records: list, robots, families, method: str = "gvi", peer
             out.setdefault(robot, {})[fam] = {
                 "both": len(pairs), "median": statistics.median(mine), "peer_median": statistics.median(theirs),
                 "ratio_median": statistics.median(x / y for x, y in zip(mine, theirs)),
-                "smoother": sum(x < y for x, y in zip(mine, theirs)),
+                "smoother": sum(x < (1 - PAIR_TIE) * y for x, y in zip(mine, theirs)),
+                "tie": sum(abs(x - y) <= PAIR_TIE * y for x, y in zip(mine, theirs)),
+                "rougher": sum(x > (1 + PAIR_TIE) * y for x, y in zip(mine, theirs)),
                 "peer_straight": sum(b.get("waypoints") == 2 for _, b in pairs)}
     return out
 
@@ -415,11 +424,12 @@ def paired_markdown(paired: dict, method: str = "gvi", peer: str = "ompl") -> st
         return ""
     lines = [f"### Smoothness ∫‖q̈‖² on the problems both {method} and {peer} solved", "",
              f"| robot | family | both solved | {method} median | {peer} median | median ratio per problem | "
-             f"{method} smoother | {peer}'s path the straight line |", "|---|---|---|---|---|---|---|---|"]
+             f"{method} smoother / tie / rougher (±{PAIR_TIE:.1%}) | {peer}'s path the straight line |",
+             "|---|---|---|---|---|---|---|---|"]
     for robot, fams in paired.items():
         for fam, r in fams.items():
             lines.append(f"| {robot} | {fam} | {r['both']} | {r['median']:.3g} | {r['peer_median']:.3g} | "
-                         f"{r['ratio_median']:.3f} | {r['smoother']} | {r['peer_straight']} |")
+                         f"{r['ratio_median']:.3f} | {r['smoother']} / {r['tie']} / {r['rougher']} | {r['peer_straight']} |")
     return "\n".join(lines) + "\n"
 
 

@@ -151,21 +151,22 @@ def test_success_reported_asks_the_planners_own_verdict_too():
 
 def test_smoothness_is_also_compared_on_the_problems_both_planners_solved():
     """The main table's medians are over each planner's own successes. GVI-MP solves problems 0–3
-    (smoothness 1, 2, 3, 40), OMPL only 0–2 (2, 1, 3; problem 0 its straight line) and problem 4,
-    which GVI-MP failed: the paired table compares problems 0–2 alone."""
+    (smoothness 1, 2, 3, 40), OMPL only 0–2 (2, 1, 3.002; problem 0 its straight line) and problem
+    4, which GVI-MP failed: the paired table compares problems 0–2 alone, and problem 2 (0.07 %
+    apart) is a tie."""
     import arm_benchmark as ab
     rec = lambda i, m, ok, sm, **kw: dict(robot="ur5", family="box", index=i, method=m, env=ok, env_self=ok,  # noqa: E731
                                           time_s=1.0, path_length=1.0, smoothness=sm, **kw)
     records = ([rec(i, "gvi", True, sm) for i, sm in enumerate((1.0, 2.0, 3.0, 40.0))] + [rec(4, "gvi", False, 9.0)]
                + [rec(0, "ompl", True, 2.0, waypoints=2), rec(1, "ompl", True, 1.0, waypoints=3),
-                  rec(2, "ompl", True, 3.0, waypoints=4), rec(3, "ompl", False, 5.0, waypoints=0),
+                  rec(2, "ompl", True, 3.002, waypoints=4), rec(3, "ompl", False, 5.0, waypoints=0),
                   rec(4, "ompl", True, 7.0, waypoints=3)])
     row = ab.paired_smoothness(records, ["ur5"], ["box"])["ur5"]["box"]
-    assert row == {"both": 3, "median": 2.0, "peer_median": 2.0, "ratio_median": 1.0, "smoother": 1,
-                   "peer_straight": 1}
+    assert row == {"both": 3, "median": 2.0, "peer_median": 2.0, "ratio_median": 3.0 / 3.002, "smoother": 1,
+                   "tie": 1, "rougher": 1, "peer_straight": 1}
     assert ab.summarise([r for r in records if r["method"] == "gvi"])["smoothness_median"] == 2.5
     table = ab.paired_markdown({"ur5": {"box": row}})
-    assert "| ur5 | box | 3 | 2 | 2 | 1.000 | 1 | 1 |" in table
+    assert "| ur5 | box | 3 | 2 | 2 | 0.999 | 1 / 1 / 1 | 1 |" in table
     assert ab.paired_smoothness([r for r in records if r["method"] == "gvi"], ["ur5"], ["box"]) == {}
     assert ab.paired_markdown({}) == ""
 
