@@ -58,7 +58,10 @@ that path, so the comparison favours OMPL if anything. Both are exact integrals 
 
 Output: ``<out>/results.json`` (settings, every problem's record per method, with the plan judged:
 GVI-MP/GPMP2 ``mean`` (N, 2n) and ``dt``, OMPL ``path`` (waypoints); GVI-MP's ``stages``, one
-``[name, seconds, iterations, passed]`` per stage of ``plan_with_defaults`` that ran) and
+``[name, seconds, iterations, passed]`` per stage of ``plan_with_defaults`` that ran; when the plan
+handed out was straightened, ``unstraightened``: the plan it straightened, judged alike, with its
+env / env_self / first_failure / smoothness / path_length and mean, so that a refusal can be traced
+to the straightening or to the plan) and
 ``<out>/table.md`` (per robot, family and method: success env / env+self / env+self reported, OMPL's at 1 s and 5 s,
 median and p90 time, median path length and smoothness over the successful plans; then, where
 GVI-MP and OMPL both ran, the smoothness on the problems both solved, :func:`paired_smoothness`), and
@@ -283,6 +286,12 @@ def run_gp_method(method: str, side: PlannerSide, judge, prob: dict, seed: int, 
     rep = getattr(res, "report", None)
     if method == "gvi" and rep is not None:     # which stages ran, their seconds and how many passed
         out["stages"] = [[s.stage, round(float(s.seconds), 4), int(s.iterations), int(s.passed)] for s in rep.stages]
+    src = (getattr(res, "settings", None) or {}).get("straightened_from")
+    if method == "gvi" and src is not None:     # the plan before its straightening, judged alike (not timed)
+        before = res.mean[int(src)].detach().to(torch.float64).numpy()
+        v = judge_gp_plan(judge, before, float(problem.dt), start=prob["start"], goal=prob["goal"])
+        out["unstraightened"] = {k: v[k] for k in ("env", "env_self", "first_failure", "smoothness", "path_length")}
+        out["unstraightened"]["mean"] = before.tolist()
     return out
 
 
@@ -447,8 +456,15 @@ def failure_line(records: list, method: str = "gvi") -> str:
     times = (f"; failure times (s): median {statistics.median(failed):.2f}, max {max(failed):.2f}" if failed else "")
     drift = (f"; ends off the start or goal by > {ENDS_TOL} rad: {ends} (end error median {statistics.median(errs):.1e}, "
              f"max {max(errs):.1e} rad)" if errs else "")
+    straight = [r for r in rs if "unstraightened" in r]
+    traced = ""
+    if straight:                # a refusal of a straightened plan: was the plan before it accepted?
+        lost = sum(not r.get("env_self") and bool(r["unstraightened"]["env_self"]) for r in straight)
+        also = sum(not r.get("env_self") and not r["unstraightened"]["env_self"] for r in straight)
+        traced = (f"; straightened: {len(straight)}, of which refused where the plan before the straightening "
+                  f"was accepted: {lost}, refused as the plan before it was: {also}")
     return (f"{method}: {len(rs)} problems, {len(failed)} failed{times}; passed its own check but refused by "
-            f"the mesh judge: {wrong}{claims}{drift}")
+            f"the mesh judge: {wrong}{claims}{drift}{traced}")
 
 
 def tables_from(paths, out: Path | None = None, log=print) -> str:

@@ -18,8 +18,8 @@ centre and moved (``SCENE_YAW``, ``SCENE_SHIFT``), each object on it is moved an
 (``OBJECT_SHIFT``, yaw uniform). The goal is a grasp-like configuration: by damped least squares
 IK from random seeds, the tool point on the line through the target's centre along the approach
 direction, the tool's approach axis along it, then the stand-off adjusted until the hand is
-3–10 mm from the scene on the meshes (:class:`~torch_gvimp.judge.MeshJudge`), with no self
-collision and every joint inside its limits. A problem records its target region (an oriented box
+3–10 mm from the scene on the meshes (:class:`~torch_gvimp.judge.MeshJudge`), its checked link
+pairs at least ``GOAL_SELF_CLEARANCE`` (1 mm) apart and every joint inside its limits. A problem records its target region (an oriented box
 about the grasp point) so that tests can check the goal's hand lies in it.
 """
 from __future__ import annotations
@@ -43,6 +43,12 @@ SCENE_YAW = 0.25          # rad, whole scene: uniform in ±
 SCENE_SHIFT = (0.05, 0.08, 0.04)   # m, whole scene: uniform in ± per axis
 OBJECT_SHIFT = 0.02       # m, each object on the furniture: uniform in ± (x, y)
 GOAL_CLEARANCE = (0.003, 0.010)    # m, hand to scene at the goal (on the meshes)
+#: m, the least distance between the checked link pairs at the goal (on the meshes). fcl reports
+#: links 0.1 mm apart as touching on some of the states just before such a goal, so a goal nearer
+#: than this to itself is treated as one in self-contact (session 18: on seed 20261223, 3 of the
+#: shipped UR5's 350 goals had its forearm and wrist_2 within 1 mm, one at 0.0 mm; the plan to
+#: that one was refused for self-collision 6 states before the goal)
+GOAL_SELF_CLEARANCE = 0.001
 
 
 def example_robot_data() -> Path:
@@ -432,7 +438,8 @@ def find_goal(entry: RobotEntry, judge: MeshJudge, ik: IK, scene: Scene, rng: np
               seeds: int = 32, adjust: int = 6):
     """A goal configuration for ``scene`` or None: IK from ``seeds`` random seeds to the tool point
     at a stand-off before the target along the approach, then the stand-off adjusted until the
-    hand is GOAL_CLEARANCE from the scene; returns (q (n,), clearance m, tool point (3,))."""
+    hand is GOAL_CLEARANCE from the scene and its checked links GOAL_SELF_CLEARANCE from each
+    other; returns (q (n,), clearance m, tool point (3,))."""
     a = scene.approach / np.linalg.norm(scene.approach)
     grasp_surface = scene.grasp_point
     t = scene.obstacles[scene.target]
@@ -455,7 +462,7 @@ def find_goal(entry: RobotEntry, judge: MeshJudge, ik: IK, scene: Scene, rng: np
         qk, s = q[k:k + 1], standoff
         for _ in range(adjust):
             v = judge.check(qk[0].numpy())
-            if not v.self_clear or v.limit_violation > 0:
+            if not v.self_clear or v.min_self_distance < GOAL_SELF_CLEARANCE or v.limit_violation > 0:
                 break
             d = v.min_env_distance
             if v.env_clear and lo <= d <= hi:

@@ -52,6 +52,7 @@ def test_starts_and_goals_are_clear_on_meshes_and_hands_in_their_target(problems
         assert start.ok, f"{where}: start {start}"
         assert goal.ok, f"{where}: goal {goal}"
         assert bs.GOAL_CLEARANCE[0] <= goal.min_env_distance <= bs.GOAL_CLEARANCE[1], f"{where}: goal {goal}"
+        assert goal.min_self_distance >= bs.GOAL_SELF_CLEARANCE, f"{where}: goal in self-contact {goal}"
         T = judge.link_pose(np.array(p["goal"]), e.tcp_link)
         tool = T[:3, 3] + T[:3, 2] * e.tcp_offset
         assert bs.in_region(tool, p["target_region"]), f"{where}: tool point {tool} outside the target region"
@@ -106,6 +107,13 @@ def test_fast_mode_runs_end_to_end(tmp_path):
     assert stages and stages[0][0] == "map rescue", stages
     assert all(len(s) == 4 and s[1] >= 0 and s[3] >= 0 for s in stages)
     assert sum(s[1] for s in stages) <= recs["gvi"]["time_s"]
+    # a straightened plan's record judges the plan before the straightening too
+    straightened = any(s[0] == "straighten" for s in stages)
+    assert ("unstraightened" in recs["gvi"]) == straightened
+    if straightened:
+        before = recs["gvi"]["unstraightened"]
+        assert isinstance(before["env_self"], bool) and len(before["mean"]) == len(recs["gvi"]["mean"])
+        assert before["mean"] != recs["gvi"]["mean"]
     assert "stages" not in recs["gpmp2"] and "stages" not in recs["ompl"]
     # OMPL validates its motions with the judge: a path it hands out passes the judge
     if recs["ompl"]["solved"]:
@@ -147,6 +155,14 @@ def test_success_reported_asks_the_planners_own_verdict_too():
     assert g["success_reported"] is None and "| box | gpmp2 | 4 | 50% | 50% | – |" in ab.markdown(
         {"ur5": {"box": {"gpmp2": g}}}, {})
     assert "not in reported" not in ab.failure_line([dict(r, method="gpmp2") for r in gp], "gpmp2")
+    assert "straightened" not in line
+    # straightened plans: refused where the plan before was accepted (the straightening's fault), refused
+    # as the plan before was too, and accepted
+    st = [dict(rec(False, True), method="gvi", unstraightened={"env_self": True}),
+          dict(rec(False, True), method="gvi", unstraightened={"env_self": False}),
+          dict(rec(True, True), method="gvi", unstraightened={"env_self": True})]
+    assert ("straightened: 3, of which refused where the plan before the straightening was accepted: 1, "
+            "refused as the plan before it was: 1") in ab.failure_line(st + [dict(r, method="gvi") for r in gp])
 
 
 def test_smoothness_is_also_compared_on_the_problems_both_planners_solved():

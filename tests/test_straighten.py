@@ -86,7 +86,9 @@ def test_around_a_wall_the_plan_moves_toward_the_prior_mean_as_far_as_the_own_ch
     first = int(torch.nonzero(ok)[0])
     assert 0 < first and not bool(ok[:first].any())
     torch.testing.assert_close(r.mean[k], cand[first])
+    assert r.settings["straightened_from"] == b                    # the row the straightened plan came from
     assert float(smoothness(p, r.mean[k:])) < float(smoothness(p, plain.mean[b:b + 1]))
+    assert "straightened_from" not in plain.settings
     one = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(PLAIN, straighten=1))
     assert "straighten" not in [x.stage for x in one.report.stages]
     assert torch.equal(one.mean, plain.mean) and one.report.best_index == b
@@ -135,7 +137,9 @@ def test_the_straight_path_may_leave_a_tight_goal_but_not_slide_along_its_contac
     first = int(torch.nonzero(ok)[0])
     assert 0 < first and not bool(ok[:first].any())
     torch.testing.assert_close(r.mean[k], cand[first])
+    assert r.settings["straightened_from"] == b                    # the row the straightened plan came from
     assert float(smoothness(p, r.mean[k:])) < float(smoothness(p, plain.mean[b:b + 1]))
+    assert "straightened_from" not in plain.settings
     with pytest.raises(tg.checks.SettingError, match="straighten_slope"):
         tgd.Strategy(straighten_slope=-0.1)
 

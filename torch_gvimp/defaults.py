@@ -692,7 +692,8 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         (K per round; ``mean`` (K·rounds, N, D), costs, history and covariances alike), and last
         the refined plan when a refinement was kept (one row, handed out; its costs are those of
         the problem at ``refine_epsilon``), then the straightened plan when one was kept (one row,
-        handed out; its costs those of the plan it straightened). A polished round's ``costs`` are those of the
+        handed out; its costs those of the plan it straightened, and ``settings["straightened_from"]``
+        the row of that plan). A polished round's ``costs`` are those of the
         interpolated problem, and its ``history`` continues through the polish (shorter
         histories are padded with their last row). ``result.problem`` is the problem the best
         seed's stage ran on (with a kept refinement, the problem at ``refine_epsilon``). ``result.report`` is the
@@ -815,6 +816,7 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     if passed and st.straighten and time_left() > 0:
         straight = _straighten(run, problem, planner, st, last, best - offset)
         if straight is not None:
+            straight[0].settings = dict(straight[0].settings, straightened_from=best)
             rounds.append(straight)
             last, offset = straight[0], offset + len(last.mean)
             best = offset
