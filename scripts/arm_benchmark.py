@@ -4,6 +4,7 @@ library defaults), GPMP2 and OMPL RRTConnect, all judged on the arm's meshes.
     python scripts/arm_benchmark.py --robots erd_ur5 erd_panda --problems 50 --seed 100 --out bench_arm
     python scripts/arm_benchmark.py --fast --robots erd_ur5 --families box      # a few problems, short timeouts
     python scripts/arm_benchmark.py --load bench_arm/problems.json --methods ompl  # the same problems again
+    python scripts/arm_benchmark.py --load bench_arm/problems.json --export-moveit mbm  # as MoveIt scene + request files
 
 Problems (:mod:`benchmark_scenes`): seven families of boxes and cylinders, each scene and each
 object perturbed in position and yaw by the seed, the start a fixed ready configuration, the goal
@@ -505,20 +506,47 @@ def markdown(summary: dict, notes: dict) -> str:
     return "\n".join(lines)
 
 
+def problems_of(args, log=print) -> list:
+    """The problems of a run: those of ``--load`` (of ``--robots`` and ``--families``), else
+    ``--problems`` per robot and family generated from ``--seed``."""
+    if args.load:
+        data = json.loads(Path(args.load).read_text())
+        if args.seed is None:            # the planners' seeds follow the problems' (as in the run that drew them)
+            args.seed = int(data.get("seed", 0))
+        return [p for p in data["problems"] if p["robot"] in args.robots and p["family"] in args.families]
+    if args.seed is None:
+        args.seed = 0
+    problems = []
+    for robot in args.robots:
+        for fam in args.families:
+            t0 = time.perf_counter()
+            ps = bs.generate(robot, fam, args.problems, args.seed, log=log)
+            log(f"generated {len(ps)} {robot}/{fam} problems in {time.perf_counter() - t0:.1f} s")
+            problems += ps
+    return problems
+
+
+def export_moveit(problems: list, out: Path, log=print) -> list:
+    """Each problem as MotionBenchMaker ships one: ``<robot>_<family>_<index>_scene.yaml``
+    (moveit_msgs/PlanningScene) and ``..._request.yaml`` (moveit_msgs/MotionPlanRequest), for
+    ``torch-gvimp plan --scene S --request R`` or MoveIt itself. Returns the (scene, request) paths."""
+    import yaml
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for p in problems:
+        stem = out / f"{p['robot']}_{p['family']}_{p['index']}"
+        scene, request = Path(f"{stem}_scene.yaml"), Path(f"{stem}_request.yaml")
+        scene.write_text(yaml.safe_dump(bs.moveit_scene(p), sort_keys=False))
+        request.write_text(yaml.safe_dump(bs.moveit_request(p), sort_keys=False))
+        paths.append((scene, request))
+    log(f"wrote {len(paths)} problems as MoveIt planning scenes and motion plan requests to {out}")
+    return paths
+
+
 def run(args, log=print) -> dict:
     if getattr(args, "scene_model", None) is None:
         args.scene_model = "primitives" if primitives_available() else "grid"
-    if args.load:
-        problems = json.loads(Path(args.load).read_text())["problems"]
-        problems = [p for p in problems if p["robot"] in args.robots and p["family"] in args.families]
-    else:
-        problems = []
-        for robot in args.robots:
-            for fam in args.families:
-                t0 = time.perf_counter()
-                ps = bs.generate(robot, fam, args.problems, args.seed, log=log)
-                log(f"generated {len(ps)} {robot}/{fam} problems in {time.perf_counter() - t0:.1f} s")
-                problems += ps
+    problems = problems_of(args, log)
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     if not args.load:
@@ -596,7 +624,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--families", nargs="+", default=list(bs.FAMILIES), choices=list(bs.FAMILIES))
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     p.add_argument("--problems", type=int, default=50, help="problems per robot and family")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the problems drawn, and of the planners' random seeds (problem i: seed + i); "
+                        "with --load, default the file's seed (else 0)")
     p.add_argument("--load", default=None, help="problems.json of an earlier run (instead of generating)")
     p.add_argument("--out", default="arm_benchmark_out")
     p.add_argument("--cell", type=float, default=0.01, help="SDF grid cell of the planner's scene (m)")
@@ -615,6 +645,9 @@ def parser() -> argparse.ArgumentParser:
                    help="Problem keyword arguments of GVI-MP overridden (ablations), e.g. qc=0.2")
     p.add_argument("--planner", nargs="*", default=None, metavar="FIELD=VALUE",
                    help="GVIPlanner keyword arguments of GVI-MP overridden (ablations), e.g. temperature=1")
+    p.add_argument("--export-moveit", default=None, metavar="DIR",
+                   help="only write the problems (--load, or generated) as MoveIt planning scenes and motion plan "
+                        "requests to DIR, as MotionBenchMaker ships them; plan none")
     return p
 
 
@@ -627,6 +660,9 @@ def main(argv=None):
     if args.tables_from:
         Path(args.out).mkdir(parents=True, exist_ok=True)
         tables_from(args.tables_from, Path(args.out) / "table.md")
+        return
+    if args.export_moveit:
+        export_moveit(problems_of(args), Path(args.export_moveit))
         return
     if args.threads:
         torch.set_num_threads(args.threads)

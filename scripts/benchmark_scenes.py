@@ -511,3 +511,52 @@ def generate(robot: str, family: str, count: int, seed: int, max_tries: int = 20
             if log:
                 log(f"  {robot}/{family} problem {i}: no valid scene+goal in {max_tries} tries; skipped")
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# MoveIt form: a planning scene and a motion plan request per problem (as MotionBenchMaker ships)
+# ---------------------------------------------------------------------------------------------
+
+def _pose_msg(position, quaternion) -> dict:
+    x, y, z = (float(v) for v in position)
+    qx, qy, qz, qw = (float(v) for v in quaternion)
+    return {"position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}
+
+
+def moveit_scene(problem: dict, frame_id: str = "world") -> dict:
+    """The problem's obstacles as a ``moveit_msgs/PlanningScene`` mapping (one collision object per
+    obstacle, in ``frame_id``, the robot's base frame): SolidPrimitive BOX ``[x, y, z]``, CYLINDER
+    ``[height, radius]`` (its axis along the pose's z, as the benchmark's cylinders), SPHERE
+    ``[radius]``."""
+    objects = []
+    for i, o in enumerate(problem["obstacles"]):
+        kind = o["type"]
+        dims = {"box": lambda: list(o["size"]), "cylinder": lambda: [o["length"], o["radius"]],
+                "sphere": lambda: [o["radius"]]}[kind]()
+        objects.append({"id": o.get("name") or f"{kind}_{i}", "header": {"frame_id": frame_id},
+                        "pose": _pose_msg(o["position"], o["quaternion"]),
+                        "primitives": [{"type": kind, "dimensions": [float(d) for d in dims]}],
+                        "primitive_poses": [_pose_msg((0, 0, 0), (0, 0, 0, 1))], "operation": "add"})
+    # object ids must be unique: number repeated names
+    seen: dict = {}
+    for ob in objects:
+        n = seen.get(ob["id"], 0)
+        seen[ob["id"]] = n + 1
+        if n:
+            ob["id"] = f"{ob['id']}_{n}"
+    return {"name": f"{problem['robot']}_{problem['family']}_{problem['index']}", "is_diff": False,
+            "world": {"collision_objects": objects}}
+
+
+def moveit_request(problem: dict, group: str | None = None) -> dict:
+    """The problem's start and goal as a ``moveit_msgs/MotionPlanRequest`` mapping: the start state
+    names the planning joints and the entry's locked ones, the goal is one joint constraint per
+    planning joint (tolerance 1e-3 rad, MotionBenchMaker's)."""
+    entry = ROBOTS[problem["robot"]]
+    names = list(entry.joints) + list(entry.locked)
+    positions = [float(v) for v in problem["start"]] + [float(v) for v in entry.locked.values()]
+    goal = [{"joint_name": j, "position": float(v), "tolerance_above": 1e-3, "tolerance_below": 1e-3, "weight": 1.0}
+            for j, v in zip(entry.joints, problem["goal"])]
+    return {"group_name": group or problem["robot"], "allowed_planning_time": 5.0, "num_planning_attempts": 1,
+            "start_state": {"joint_state": {"name": names, "position": positions}, "is_diff": False},
+            "goal_constraints": [{"name": "", "joint_constraints": goal}]}

@@ -104,7 +104,7 @@ def test_fast_mode_runs_end_to_end(tmp_path):
             assert r["ends_ok"] and r["end_error"] <= ab.ENDS_TOL      # it starts at the start, ends at the goal
     # GVI-MP's record says which stages ran: the 3-D arms' MAP stage first, within the time it took
     stages = recs["gvi"]["stages"]
-    assert stages and stages[0][0] == "map rescue", stages
+    assert stages and [s[0] for s in stages[:2]] == ["map", "map rescue"], stages   # the MAP's LM, then GVI from it
     assert all(len(s) == 4 and s[1] >= 0 and s[3] >= 0 for s in stages)
     assert sum(s[1] for s in stages) <= recs["gvi"]["time_s"]
     # a straightened plan's record judges the plan before the straightening too
@@ -230,3 +230,35 @@ def test_an_example_robot_data_arm_is_planned_with_the_srdf_its_judge_reads():
     checked = {frozenset(pair) for pair in sp.link_pairs}
     assert checked and not checked & disabled
     assert frozenset(("upper_arm_link", "wrist_2_link")) in checked     # a pair the SRDF leaves on
+
+
+def test_problems_exported_in_moveit_form_plan_as_the_same_problems(problems, tmp_path):
+    """Each shipped arm's problems written as a MoveIt planning scene and motion plan request
+    (``--export-moveit``, MotionBenchMaker's form) and read back by the problem-file loader (what
+    ``torch-gvimp plan --robot R --scene S --request Q`` runs) give the benchmark's start and goal
+    and the same exact scene distances as the benchmark's own planner scene."""
+    import arm_benchmark as ab
+    import torch
+    from torch_gvimp import problem_file
+    shipped = [p for p in problems if p["robot"] in ("panda", "ur5") and p["family"] in ("cage", "table_pick")]
+    assert {p["robot"] for p in shipped} == {"panda", "ur5"}
+    paths = ab.export_moveit(shipped, tmp_path, log=lambda *a: None)
+    rng = np.random.default_rng(0)
+    for p, (scene, request) in zip(shipped, paths):
+        setup = problem_file.load(None, {"robot": p["robot"], "scene": str(scene), "request": str(request)}, warn=False)
+        assert setup.spec["start"] == pytest.approx(p["start"], abs=0) and setup.spec["goal"] == pytest.approx(p["goal"], abs=0)
+        mine = ab.scene_to_planner(p["obstacles"], dtype=torch.float64, model="primitives")
+        pts = torch.as_tensor(rng.uniform([-0.2, -0.8, -0.1], [1.2, 0.8, 1.2], size=(500, 3)))
+        torch.testing.assert_close(setup.scene.sdf(pts), mine(pts), atol=1e-9, rtol=0)
+        assert not any("request" in w for w in setup.warnings)     # the locked fingers are set at their lock
+    # the script's flag writes the same files
+    ab.main(["--load", str(_dump(shipped, tmp_path)), "--robots", "ur5", "--export-moveit", str(tmp_path / "cli")])
+    names = sorted(f.name for f in (tmp_path / "cli").iterdir())
+    assert names == sorted(f"ur5_{p['family']}_{p['index']}_{k}.yaml" for p in shipped if p["robot"] == "ur5"
+                           for k in ("scene", "request"))
+
+
+def _dump(problems, folder):
+    path = folder / "problems.json"
+    path.write_text(json.dumps({"format_version": bs.FORMAT_VERSION, "seed": 7, "problems": problems}))
+    return path

@@ -310,8 +310,8 @@ def test_map_first_runs_the_map_stage_right_after_round_0(maze):  # noqa: F811
     r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
                                strategy=dict(time_budget=0, map_first=True))
     names = [s.stage for s in r.report.stages]
-    assert names[:2] == ["plan 0", "map rescue"], names
-    assert sum(n.startswith("map") and n != "map path" for n in names) == 1, names
+    assert names[:3] == ["plan 0", "map", "map rescue"], names          # the MAP's LM, then GVI from it
+    assert names.count("map") == 1 and names.count("map rescue") == 1, names
     if r.report.passed:
         best = r.mean[r.report.best_index][None]
         assert float(exact_clearance(tgd.dense_states(maze, best, 10)[..., :2]).min()) >= 0
@@ -335,7 +335,7 @@ def test_map_before_plan_runs_the_map_stage_first_from_round_0s_seeds(maze, monk
     r = tgd.plan_with_defaults(easy, generator=torch.Generator().manual_seed(0),
                                strategy=dict(time_budget=0, map_before_plan=True))
     names = [s.stage for s in r.report.stages]
-    assert names[0] == "map rescue" and r.report.passed, names
+    assert names[:2] == ["map", "map rescue"] and r.report.passed, names
     assert not any(n.startswith("plan") for n in names), names
     seeds = tgd.for_strategy(easy, tgd.default_seeds(easy.robot), torch.Generator().manual_seed(0),
                              tgd.strategy_defaults(easy.robot))
@@ -352,7 +352,7 @@ def test_map_before_plan_runs_the_map_stage_first_from_round_0s_seeds(maze, monk
     weak = dict(time_budget=0, map_before_plan=True, map_gn_iterations=1, map_gn_check_every=0, map_iterations=0)
     r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=weak)
     names = [s.stage for s in r.report.stages]
-    assert names[0] == "map rescue" and r.report.stages[0].passed == 0, names
+    assert names[:2] == ["map", "map rescue"] and r.report.stages[1].passed == 0, names
     assert "plan 0" in names and sum(n == "map rescue" for n in names) == 1, names
     assert any(torch.equal(m, starts[0]) for m in gvi_starts[1:])     # round 0 from the MAP's seeds
     monkeypatch.setattr(tg.GVIPlanner, "solve", gvi_solve)
@@ -369,14 +369,37 @@ def test_global_after_map_runs_the_global_round_right_after_a_failed_map_stage(m
     r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0),
                                strategy=dict(weak, global_after_map=True))
     names = [s.stage for s in r.report.stages]
-    assert names[0] == "map rescue" and r.report.stages[0].passed == 0, names
+    assert names[:2] == ["map", "map rescue"] and r.report.stages[1].passed == 0, names
     first_global = next(i for i, n in enumerate(names) if n.startswith("global"))
+    assert names[first_global] == "global search" and names[first_global + 1] == "global", names
     assert all(not n.startswith("plan") for n in names[:first_global]), names
     assert names.count("global") == 1 and r.report.passed, names
     assert r.report.best_index >= len(r.mean) - 2 * tgd.default_seeds(maze.robot)    # from the global round (or its refinement)
     late = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=weak)
     late_names = [s.stage for s in late.report.stages]
     assert late_names.index("plan 0") < min(i for i, n in enumerate(late_names) if n.startswith("global")), late_names
+
+
+def test_the_searches_are_stages_that_show_their_time_and_keep_no_rows(maze, monkeypatch):  # noqa: F811
+    """The MAP's Levenberg–Marquardt ("map") and the RRT-Connect search ("global search") are
+    recorded as stages with no rows: their iterations and seconds show, every stage's seconds
+    together are within the plan's wall time, and the CLI says whether the search found a path."""
+    from torch_gvimp import cli, seeding
+    weak = dict(time_budget=0, map_before_plan=True, map_gn_iterations=2, map_gn_check_every=0, map_iterations=0,
+                global_after_map=True)
+    r = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=weak)
+    by = {s.stage: s for s in r.report.stages}
+    for name in tgd.SEARCH_STAGES:
+        assert by[name].rows[0] == by[name].rows[1] and by[name].passed == 0 and by[name].seconds > 0, by
+    assert by["map"].iterations == 2 and "global" in by
+    assert sum(s.seconds for s in r.report.stages) <= r.wall_time
+    text = cli._stages_text(r)
+    assert "map (2 it, " in text and "global search (" in text and "paths found" in text, text
+    monkeypatch.setattr(seeding, "global_seed_means", lambda *a, **k: None)        # the search finds nothing
+    none = tgd.plan_with_defaults(maze, generator=torch.Generator().manual_seed(0), strategy=dict(weak, restarts=1))
+    names = [s.stage for s in none.report.stages]
+    assert "global search" in names and "global" not in names, names
+    assert "global search (" in cli._stages_text(none) and "no path found" in cli._stages_text(none)
 
 
 def test_global_path_before_polish_checks_the_found_paths_before_paying_for_the_polish(maze, monkeypatch):  # noqa: F811

@@ -119,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan from a problem file and/or flags",
                        description="Plan from a YAML problem file and/or flags (flags override the file). "
                                    "Without a file, --scene plus (for non-shipped scenes) --robot, --start and "
-                                   "--goal are needed; a shipped scene brings its robot, reference start/goal "
+                                   "--goal (or a MoveIt --request) are needed; a shipped scene brings its robot, reference start/goal "
                                    "and suggested settings (for 3-D arms the tuned defaults of "
                                    "torch_gvimp/defaults.py win over them). GVI-MP runs the multi-stage "
                                    "plan of torch_gvimp.defaults.plan_with_defaults unless --strategy plain.")
@@ -130,6 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{name}", nargs="+", metavar="Q",
                        help=f"{name} configuration: numbers separated by spaces or commas, e.g. --{name} -7 -5, "
                             f"--{name} -7,-5, --{name}=-7,-5 or --{name} \"[-7, -5]\"")
+    p.add_argument("--request", metavar="REQUEST.yaml",
+                   help="MoveIt motion plan request (moveit_msgs/MotionPlanRequest YAML, e.g. a MotionBenchMaker "
+                        "request file): start from its start_state, goal from its joint goal_constraints, by joint "
+                        "name (--start/--goal win over it)")
     p.add_argument("--lock", action="append", metavar="JOINT=VALUE",
                    help="lock a URDF joint that is not planned at VALUE (rad or m), e.g. --lock panda_finger_joint1=0.04; "
                         "repeat for more joints (the file's robot.locked_joints)")
@@ -210,6 +214,8 @@ def _overrides(args):
         v = getattr(args, name)
         if v is not None:
             over[name], labels[name] = _tokens(v), f"--{name}"
+    if args.request is not None:
+        over["request"], labels["request"] = args.request, "--request"
     if args.lock:
         over["robot.locked_joints"], labels["robot.locked_joints"] = _locks(args.lock), "--lock"
     return over, labels
@@ -357,8 +363,18 @@ def _stages_text(result):
     stages = result.report.stages if result.report is not None else ()
     if not stages:
         return None
-    items = [f"{s.stage} ({s.iterations} it, {s.passed} of {s.rows[1] - s.rows[0]} passing)" if s.rows[1] > s.rows[0]
-             else f"{s.stage} (none passing, not kept)" for s in stages]
+    from .defaults import SEARCH_STAGES
+
+    def item(i, s):
+        if s.stage == "global search":        # a path was found when the global round's GVI stage follows
+            found = i + 1 < len(stages) and stages[i + 1].stage.startswith("global")
+            return f"{s.stage} ({s.seconds:.2f} s, {'paths found' if found else 'no path found'})"
+        if s.stage in SEARCH_STAGES:
+            return f"{s.stage} ({s.iterations} it, {s.seconds:.2f} s)"
+        if s.rows[1] > s.rows[0]:
+            return f"{s.stage} ({s.iterations} it, {s.passed} of {s.rows[1] - s.rows[0]} passing)"
+        return f"{s.stage} (none passing, not kept)"
+    items = [item(i, s) for i, s in enumerate(stages)]
     return "Stages of torch_gvimp.defaults.plan_with_defaults: " + ", ".join(items) + "."
 
 
@@ -378,7 +394,8 @@ def _summary(result, solutions, spec, files, threshold, device=None, hint=True):
     report = result.report if result.report is not None and len(result.report.checks) == B else None
     passed = None if report is None else report.passed
     stage_list = report.stages if report is not None else ()
-    its = sum(s.iterations for s in stage_list) if stage_list else result.iterations
+    from .defaults import SEARCH_STAGES      # the MAP's LM iterations show in its own stage, not in this count
+    its = sum(s.iterations for s in stage_list if s.stage not in SEARCH_STAGES) if stage_list else result.iterations
     its_text = f"{its} iteration{'s' * (its != 1)}" + (" over all stages" if len(stage_list) > 1 else "")
     parts = [f"{name} planned {scene} for robot {robot}: {B} plan{'s' * (B > 1)} of {N} support states, "
              f"{its_text} in {result.wall_time:.2f} s on {dev} ({dtype})."]

@@ -742,6 +742,13 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
         stages[-1] = replace(s, rows=(s.rows[0], s.rows[0]))
     run.drop_last = drop_last
 
+    def searched(name, iterations, seconds):   # name: one of SEARCH_STAGES
+        """A stage that hands no candidates to the plan by itself (the MAP's Levenberg–Marquardt,
+        the RRT-Connect search): recorded with no rows, so that its time shows."""
+        first = sum(len(x[0].mean) for x in rounds)
+        stages.append(Stage(name, (first, first), int(iterations), float(seconds), 0))
+    run.searched = searched
+
     def time_left() -> float:
         return float("inf") if st.time_budget <= 0 else st.time_budget - (time.perf_counter() - t0)
 
@@ -904,10 +911,12 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
     budget = min(st.global_budget, seconds)
     if budget <= 0:
         return None
+    ts = time.perf_counter()
     g = global_seed_means(problem, K, generator, budget, boundary_depth=st.boundary_depth,
                           searches=K if st.global_searches is None else st.global_searches,
                           shortcut_rounds=st.global_shortcut_rounds, self_margin=st.check_self_clearance,
                           exact_margin=st.check_exact_clearance)
+    _searched(run, "global search", 0, time.perf_counter() - ts)
     if g is None:
         return None
     pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)
@@ -937,6 +946,11 @@ def _refine(run, problem, planner, st, T_end, res, b):
         return ref, check
     run.drop_last()
     return None
+
+
+#: stages that only search and hand no candidates to the plan themselves (their :class:`~torch_gvimp.result.Stage`
+#: has no rows): the MAP stage's Levenberg–Marquardt and the global round's RRT-Connect search
+SEARCH_STAGES = ("map", "global search")
 
 
 #: the slopes, as fractions of ``Strategy.straighten_slope``, that :func:`_kept_slope` tells apart
@@ -1020,6 +1034,7 @@ def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
             return False
         kw["callback"] = stop
     gn = _limited(GPMP2(**kw), seconds).solve(problem, init_mean=x0)
+    _searched(run, "map", gn.iterations, time.perf_counter() - ts)
     T = st.map_temperature
     lap = BlockTridiag(gn.precision.diag / T, gn.precision.lower / T)
     steps = st.map_iterations
@@ -1031,6 +1046,14 @@ def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
         return res, check
     raw, raw_check = run("map path", _replace(planner, T, 0), problem, gn.mean, lap)
     return _raw_or(run, raw, raw_check, res, check)
+
+
+def _searched(run, name, iterations, seconds):
+    """Record a search stage (:data:`SEARCH_STAGES`) with the stage runner ``run`` of
+    :func:`plan_with_defaults` (a runner without ``searched`` records nothing)."""
+    note = getattr(run, "searched", None)
+    if note is not None:
+        note(name, iterations, seconds)
 
 
 def _raw_or(run, raw, raw_check, res, check):

@@ -315,7 +315,8 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
     scene_entry, shipped, s_spec, sc_l = _scene_entry(values, labs, over, olabels, file_dir, over_dir, sdf_override)
     sugg = shipped.suggestions if shipped is not None else None
     robot, r_spec, rname = _robot(values, labs, over, olabels, file_dir, over_dir, sugg, s_spec)
-    start, goal = _start_goal(values, labs, over, olabels, robot, rname, sugg, s_spec)
+    request, req_notes = _request(values, labs, over, olabels, file_dir, over_dir, robot, rname)
+    start, goal = _start_goal(values, labs, over, olabels, robot, rname, sugg, s_spec, request)
 
     # settings: checked by their constructors before the scene is built
     layers = defaults.layers(robot, sugg["scene"] if sugg is not None else None)
@@ -367,7 +368,7 @@ def _assemble(values, labs, file_dir, over, olabels, over_dir, sdf_override) -> 
             "threshold": threshold, "strategy": _strategy_spec(strategy), "dtype": str(dtype).replace("torch.", ""),
             "device": str(device)}
     return PlanSetup(problem, planner, robot, scene, seeds, seed, threshold, spec, dtype, device,
-                     _boundary_warnings(problem, rname), strategy)
+                     req_notes + _boundary_warnings(problem, rname), strategy)
 
 
 def _scene_entry(values, labs, over, olabels, file_dir, over_dir, sdf_override):
@@ -414,10 +415,43 @@ def _robot(values, labs, over, olabels, file_dir, over_dir, sugg, s_spec):
     return build_robot(r_spec, rb_l, opt_labels), r_spec, robot_label(r_spec)
 
 
-def _start_goal(values, labs, over, olabels, robot, rname, sugg, s_spec):
+def _request(values, labs, over, olabels, file_dir, over_dir, robot, rname):
+    """(start, goal, their labels) of a MoveIt motion plan request (``request:`` / ``--request``),
+    in the robot's planned joints, and the notes on it; (None, []) without one."""
+    rq_v, rq_l, has = _pick("request", values, labs, over, olabels)
+    if not has or rq_v is None:
+        return None, []
+    from .scenes.moveit_request import load_motion_plan_request
+    if not isinstance(rq_v, str) or not rq_v.strip():
+        V.fail(rq_l, f"expected the path of a MoveIt motion plan request YAML file, got {rq_v!r}")
+    names = getattr(robot, "joint_names", None)
+    if not names:
+        V.fail(rq_l, f"names its joints by URDF joint name; robot {rname!r} has no named joints: give start: and "
+                     "goal: as vectors instead")
+    path = resolve(rq_v.strip(), over_dir if "request" in over else file_dir)
+    try:
+        req = load_motion_plan_request(path)
+        locked = getattr(robot, "locked_joints", None)
+        start, s_notes = req.configuration("start", list(names), locked)
+        goal, g_notes = req.configuration("goal", list(names), locked)
+    except (ValueError, FileNotFoundError) as err:
+        V.fail(rq_l, str(err))
+    name = Path(path).name
+    notes = [f"{name}: {n}" for n in list(req.notes) + s_notes + g_notes]
+    return (start, goal, f"{rq_l} ({name}) start", f"{rq_l} ({name}) goal"), notes
+
+
+def _start_goal(values, labs, over, olabels, robot, rname, sugg, s_spec, request=None):
     pair_v, pair_l, has_pair = _pick("pair", values, labs, over, olabels, 0)
     st_v, st_l, has_start = _pick("start", values, labs, over, olabels)
     go_v, go_l, has_goal = _pick("goal", values, labs, over, olabels)
+    if request is not None:             # a MoveIt request; an explicit start: / goal: (or flag) wins over it
+        if has_pair:
+            V.fail(pair_l, "picks a shipped scene's reference start/goal; drop it when a request gives them")
+        if not has_start:
+            st_v, st_l, has_start = request[0], request[2], True
+        if not has_goal:
+            go_v, go_l, has_goal = request[1], request[3], True
     if not (has_start and has_goal):
         if sugg is None:
             missing = " and ".join(k for k, h in (("start", has_start), ("goal", has_goal)) if not h)

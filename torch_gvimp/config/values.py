@@ -17,7 +17,7 @@ __all__ = ["fail", "number", "integer", "positive", "nonneg", "vector", "flag", 
            "check_finite_tree", "yaml_where", "device", "dtype", "fmt"]
 
 #: the top-level keys of a problem file
-TOP_KEYS = ("robot", "scene", "start", "goal", "pair", "problem", "planner", "seeds", "seed", "threshold",
+TOP_KEYS = ("robot", "scene", "start", "goal", "request", "pair", "problem", "planner", "seeds", "seed", "threshold",
             "strategy", "dtype", "device")
 
 #: called with a one-line note before slow steps (sphere fitting, large grids); the CLI sets it
