@@ -448,19 +448,25 @@ def read_planning_scene(data, frame_id: str | None = None) -> PlanningScene:
                          tuple(notes))
 
 
-def load_planning_scene(path, frame_id: str | None = None) -> PlanningScene:
-    """:func:`read_planning_scene` of a YAML file (errors name the file)."""
+def read_yaml_message(path, what: str, read):
+    """``read(data)`` of the YAML file at ``path`` holding a message (``what``: its name in
+    messages, e.g. "planning-scene"); every error names the file."""
     import yaml
 
     path = os.fspath(path)
     if not os.path.isfile(path):
-        raise FileNotFoundError(f"no planning-scene file at {path!r}. Fix: check the path.")
+        raise FileNotFoundError(f"no {what} file at {path!r}. Fix: check the path.")
     with open(path) as fh:
         try:
             data = yaml.safe_load(fh)
         except yaml.YAMLError as err:
             raise ValueError(f"{path}: not valid YAML ({err}). Fix: check the indentation and colons.") from None
     try:
-        return read_planning_scene(data, frame_id)
+        return read(data)
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
+
+
+def load_planning_scene(path, frame_id: str | None = None) -> PlanningScene:
+    """:func:`read_planning_scene` of a YAML file (errors name the file)."""
+    return read_yaml_message(path, "planning-scene", lambda data: read_planning_scene(data, frame_id))

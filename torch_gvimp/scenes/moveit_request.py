@@ -35,10 +35,9 @@ Every error is a ``ValueError`` naming the key path and the fix.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
-from .moveit import _mapping, _number, _Where
+from .moveit import _mapping, _number, _Where, read_yaml_message
 
 __all__ = ["MotionPlanRequest", "read_motion_plan_request", "load_motion_plan_request"]
 
@@ -187,17 +186,4 @@ def read_motion_plan_request(data) -> MotionPlanRequest:
 
 def load_motion_plan_request(path) -> MotionPlanRequest:
     """:func:`read_motion_plan_request` of a YAML file (errors name the file)."""
-    import yaml
-
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"no motion plan request file at {path!r}. Fix: check the path.")
-    with open(path) as fh:
-        try:
-            data = yaml.safe_load(fh)
-        except yaml.YAMLError as err:
-            raise ValueError(f"{path}: not valid YAML ({err}). Fix: check the indentation and colons.") from None
-    try:
-        return read_motion_plan_request(data)
-    except ValueError as err:
-        raise ValueError(f"{path}: {err}") from None
+    return read_yaml_message(path, "motion plan request", read_motion_plan_request)
