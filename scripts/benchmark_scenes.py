@@ -531,8 +531,7 @@ def moveit_scene(problem: dict, frame_id: str = "world") -> dict:
     objects = []
     for i, o in enumerate(problem["obstacles"]):
         kind = o["type"]
-        dims = {"box": lambda: list(o["size"]), "cylinder": lambda: [o["length"], o["radius"]],
-                "sphere": lambda: [o["radius"]]}[kind]()
+        dims = o["size"] if kind == "box" else [o["length"], o["radius"]] if kind == "cylinder" else [o["radius"]]
         objects.append({"id": o.get("name") or f"{kind}_{i}", "header": {"frame_id": frame_id},
                         "pose": _pose_msg(o["position"], o["quaternion"]),
                         "primitives": [{"type": kind, "dimensions": [float(d) for d in dims]}],
