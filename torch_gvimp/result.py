@@ -47,7 +47,8 @@ class OwnCheck:
 class Stage:
     """One stage of a multi-stage plan: ``stage`` ("plan 0", "polish 0", "plan 1", …, "map
     rescue"), the result ``rows`` [first, last) it produced (empty when its candidates were
-    dropped for an earlier stage's, as a "global path" or "map path" that fails the own check),
+    dropped for an earlier stage's, as a "global path" or "map path" that fails the own check, and
+    always for the search stages "map" and "global search", :data:`torch_gvimp.defaults.SEARCH_STAGES`),
     its ``iterations``, ``seconds`` and how many of its seeds ``passed`` the own check."""
 
     stage: str
