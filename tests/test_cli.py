@@ -311,9 +311,10 @@ def test_spheres_then_plan_with_an_outside_urdf(tmp_path, capsys, monkeypatch):
     assert cli.main(["plan", "p.yaml", "--out", "arm.npz", "--quiet"]) == 0
     out = flat(capsys.readouterr().out)
     # 4 seeds (the arm default) into the MAP stage first (the 3-D arms' default: a MAP that passes
-    # gets 6 GVI steps), then the arm default's refinement of the one handed out
-    assert "for robot arm3.urdf: 5 plans of 8 support states, 14 iterations over all stages" in out
-    assert "map rescue (6 it, 4 of 4 passing), refine (8 it, 1 of 1 passing). Best plan 4:" in out
+    # gets 4 GVI steps from its best passing mean alone), then the arm default's refinement of the
+    # one handed out
+    assert "for robot arm3.urdf: 2 plans of 8 support states, 12 iterations over all stages" in out
+    assert "map rescue (4 it, 1 of 1 passing), refine (8 it, 1 of 1 passing). Best plan 1:" in out
     r = load_result(tmp_path / "arm.npz")
     assert isinstance(r.problem.robot, tg.URDFRobot) and r.problem.dof == 3
     assert r.problem.sdf.dim == 3

@@ -453,10 +453,10 @@ def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gv
     monkeypatch.setattr(tgd, "gpmp2_defaults", lambda robot: {"prior_scale": 0.5})
     names = []
 
-    def run(name, pl, prob, mean, prec=None):
+    def run(name, pl, prob, mean, prec=None, check=None):
         names.append((name, pl.iterations))
         res = pl.solve(prob, init_mean=mean, init_precision=prec)
-        check = tgd._strategy_check(prob, res.mean, st)
+        check = tgd._strategy_check(prob, res.mean, st) if check is None else check
         if name == "map rescue":                              # the GVI steps "fail"
             check = check._replace(passed=torch.zeros_like(check.passed))
         return res, check
@@ -491,10 +491,10 @@ def test_the_map_stops_at_the_first_check_it_passes(monkeypatch):
                  map_iterations_passing=3)
     steps = {}
 
-    def run(name, pl, prob, mean, prec=None):
+    def run(name, pl, prob, mean, prec=None, check=None):
         steps[name] = pl.iterations
         res = pl.solve(prob, init_mean=mean, init_precision=prec)
-        return res, real_check(prob, res.mean, st)
+        return res, real_check(prob, res.mean, st) if check is None else check
     planner = tg.GVIPlanner(**tgd.planner_defaults(p.robot))
     for verdict, iterations, checks, gvi_steps in ((True, 2, 1, 3), (False, 7, 3, 5)):
         calls = []
@@ -509,6 +509,61 @@ def test_the_map_stops_at_the_first_check_it_passes(monkeypatch):
         assert made == [iterations]
         assert len(calls) == checks                    # after 2 (and stop), or after 2, 4 and 6
         assert steps["map rescue"] == gvi_steps        # fewer GVI steps when the MAP passed
+
+
+def test_after_a_passing_map_the_gvi_steps_start_from_its_best_passing_mean(monkeypatch):
+    """``map_passing_only``: when the MAP stopped early because some of its means passed, the GVI
+    steps start from the passing MAP mean of lowest MAP cost alone (the cheapest mean, made to
+    fail, is passed over); with no GVI steps the early stop's check is the stage's, not made again."""
+    from dataclasses import replace
+    from torch_gvimp.gpmp2 import GPMP2, map_cost
+    from torch_gvimp.seeds import line_and_bridges
+    p = wall_problem(1.5)
+    x0 = line_and_bridges(p, 4, 1.0, torch.Generator().manual_seed(3))
+    made = {}
+    solve = GPMP2.solve
+
+    def record(self, *a, **k):
+        made["map"] = solve(self, *a, **k)
+        return made["map"]
+    monkeypatch.setattr(GPMP2, "solve", record)
+    monkeypatch.setattr(tgd, "gpmp2_defaults", lambda robot: {"tol": 0.0})     # prior_scale 1
+    real_check = tgd._strategy_check
+    failed = {}
+
+    def check(prob, mean, s):                 # the MAP's early check: every mean but its cheapest passes
+        out = real_check(prob, mean, s)
+        if mean.shape[0] == 4:
+            failed["row"] = int(torch.argmin(map_cost(prob, mean)["total"]))
+            passed = torch.ones_like(out.passed)
+            passed[failed["row"]] = False
+            out = out._replace(passed=passed)
+        return out
+    monkeypatch.setattr(tgd, "_strategy_check", check)
+    calls = []
+
+    def run(name, pl, prob, mean, prec=None, check=None):
+        calls.append((name, mean.clone(), check))
+        res = pl.solve(prob, init_mean=mean, init_precision=prec)
+        return res, (real_check(prob, res.mean, st) if check is None else check)
+    planner = tg.GVIPlanner(**tgd.planner_defaults(p.robot))
+    for steps in (2, 0):
+        st = replace(tgd.strategy_defaults(p.robot), map_gn_iterations=5, map_gn_check_every=2,
+                     map_iterations_passing=steps, map_passing_only=True)
+        calls.clear()
+        tgd._map_rescue(run, p, planner, st, x0)
+        gn = made["map"]
+        assert gn.iterations == 2                                 # stopped at the first check
+        cost = gn.costs["total"].clone()
+        cost[failed["row"]] = float("inf")
+        name, mean, given = calls[0]
+        assert name == "map rescue" and mean.shape[0] == 1
+        torch.testing.assert_close(mean[0], gn.mean[int(torch.argmin(cost))])
+        assert int(torch.argmin(cost)) != failed["row"]
+        if steps:
+            assert given is None                                  # GVI steps ran: checked anew
+        else:
+            assert given is not None and given.passed.tolist() == [True]
 
 
 def test_a_row_belongs_to_the_last_stage_that_kept_it_and_the_cli_says_what_was_dropped():

@@ -188,6 +188,22 @@ def test_analytic_error_jacobians_against_autograd(wam_desk):
     torch.testing.assert_close(H.lower, l0, rtol=1e-10, atol=1e-6)
 
 
+@pytest.mark.parametrize("prior_scale", [1.0, 0.0125])
+def test_gauss_newton_costs_are_map_cost(wam_desk, prior_scale):
+    """The costs GPMP2's Levenberg–Marquardt reads off its Gauss–Newton residuals (one evaluation of
+    the state factors per iteration) are map_cost's, part by part, at folded means whose hinges are
+    active and at the straight line."""
+    from torch_gvimp.gpmp2 import map_cost
+    p = wam_desk
+    for x in (_folded_mean(p), p.prior_mean(1)):
+        _, _, cost = tg.GPMP2(prior_scale=prior_scale).gauss_newton_and_cost(p, x)
+        ref = map_cost(p, x, prior_scale)
+        assert set(cost) == set(ref)
+        for k in ref:
+            torch.testing.assert_close(cost[k], ref[k], rtol=1e-12, atol=1e-12, msg=k)
+    assert float(map_cost(p, _folded_mean(p))["collision"].min()) > 0       # the hinges were active
+
+
 # --------------------------------------------------------------- a start that collides with itself
 FOLDED = [0.1, 0.2, -0.1, 3.0, 0.05, 0.3, 0.2]          # elbow at 3 rad: the hand folds onto the shoulder
 

@@ -139,6 +139,9 @@ class Strategy:
         map_iterations_passing: the GVI steps instead when the MAP stopped early because one of
             its means passed the own check (then the MAP itself is the stage's fallback; None:
             ``map_iterations``).
+        map_passing_only: when the MAP stopped early because some of its means passed the own
+            check, the GVI steps start from the passing mean of lowest MAP cost alone (one row, not
+            every MAP mean; the MAP means stay the stage's fallback).
         select: "checked" (lowest V among the seeds that pass the own check) or "total" (lowest V
             of all, the plain ``PlanResult.best()``; for the ablation).
         keep_inside_limits: pull every initial seed inside the joint limits
@@ -224,6 +227,7 @@ class Strategy:
     map_temperature: float = 1.0
     map_iterations: int = 10
     map_iterations_passing: int | None = None
+    map_passing_only: bool = False
     select: str = "checked"
     keep_inside_limits: bool = True
     global_seeds: bool = True
@@ -274,6 +278,7 @@ class Strategy:
         if self.map_iterations_passing is not None:
             c.integer("map_iterations_passing", self.map_iterations_passing, 0, c.MAX_ITERATIONS,
                       "GVI steps of the MAP rescue after a MAP mean passed the own check (null: map_iterations)", 6)
+        c.choice("map_passing_only", self.map_passing_only, (True, False), "true or false")
         c.choice("select", self.select, ("checked", "total"),
                  "checked (lowest V among plans passing the own check) or total (lowest V)")
         c.choice("keep_inside_limits", self.keep_inside_limits, (True, False), "true or false")
@@ -390,10 +395,17 @@ KINDS = {
         # Checked at the slope the plan keeps (session 16, the same problems, each straightened
         # candidate judged on the meshes): 364 of 654 passing plans straightened (265 at 0.5), none
         # refused; the 4 slides of session 14 all fail the slope their plans keep
+        # map_passing_only, map_iterations_passing 4: after a MAP that passed, 4 GVI steps from its
+        # passing mean of lowest MAP cost alone, not 6 steps of all 4 MAP means (session 19: tuning
+        # seed 4343, 70 problems a robot, run beside the old defaults on the other core: median /
+        # p90 Panda 0.88 / 1.28 -> 0.52 / 0.68 s, UR5 0.93 / 1.35 -> 0.53 / 0.74 s, with the
+        # session's caches; success 68 -> 68 and 68 -> 69 of 70; smoothness per problem median
+        # 1.00-1.01 of the old. No GVI steps at all there was 0.56-0.67 s, but left some plans 4-7x
+        # rougher: the MAP's softer prior leaves a rough mean that the GVI steps smooth)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_before_plan=True,
                           global_after_map=True, global_path_before_polish=True,
-                          map_gn_iterations=20,
-                          map_gn_check_every=10, map_iterations_passing=6, global_searches=2,
+                          map_gn_iterations=20, map_passing_only=True,
+                          map_gn_check_every=10, map_iterations_passing=4, global_searches=2,
                           global_shortcut_rounds=8, check_exact_clearance=0.002, refine_iterations=8,
                           refine_epsilon=0.03, refine_temperature=1.0, straighten=5),
         over_scene=True,
@@ -481,7 +493,7 @@ def dense_states(problem, mean: torch.Tensor, points: int) -> torch.Tensor:
     """Support states and ``points`` GP-interpolated states inside every segment, in time order:
     (B, N, D) → (B, (N − 1)(points + 1) + 1, D)."""
     B, N, D = mean.shape
-    taps = Taps(N, problem.dt, problem.dof, points, dtype=mean.dtype, device=mean.device)
+    taps = Taps.shared(N, problem.dt, problem.dof, points, dtype=mean.dtype, device=mean.device)
     return torch.cat([taps.states(mean).reshape(B, -1, D), mean[:, -1:]], 1)
 
 
@@ -582,14 +594,11 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
         centers = problem.robot.sphere_centers(q)               # one FK for both sphere checks
         obstacle = problem.obstacle
         env = obstacle.signed_distance_from_centers(centers)                  # (B, M, S)
-        n = problem.dof
-        ends_q = {name: st[:, :n] for name, st in (("start", problem.start_state), ("goal", problem.goal_state))}
-        ends_c = {name: problem.robot.sphere_centers(v.to(q)) for name, v in ends_q.items()}
+        ends_c, ends_env, ends_self = _end_geometry(problem, q)
         margin = sphere_margins(problem.robot, clearance, env) + margin_cells * float(getattr(problem.sdf, "cell_size", 0.0) or 0.0)
         motion = ({k: (centers - c.to(centers)[:, None]).norm(dim=-1) for k, c in ends_c.items()}
                   if bool((torch.as_tensor(boundary_slope) > 0).any()) else None)   # (B, M, S) from each end's centres
-        tau = _tolerance(env, {k: obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}, margin,
-                         boundary_depth, boundary_fade, motion, boundary_slope)
+        tau = _tolerance(env, ends_env, margin, boundary_depth, boundary_fade, motion, boundary_slope)
         ok = (env >= tau).flatten(1).all(-1)
         clear = env.flatten(1).amin(-1) if env.shape[-1] else env.new_full((B,), float("inf"))
         viol = torch.zeros_like(clear)
@@ -603,14 +612,37 @@ def own_check(problem, mean: torch.Tensor, points: int = 10, limit_tol: float = 
             pair = self_factor.signed_distance_from_centers(centers)          # (B, M, P)
             if pair.shape[-1]:
                 margin_p = self_factor.row_margins(self_clearance, exact_clearance, pair)
-                tau_p = _tolerance(pair, {k: self_factor.signed_distance_from_centers(c) for k, c in ends_c.items()},
-                                   margin_p, boundary_depth, boundary_fade)
+                tau_p = _tolerance(pair, ends_self, margin_p, boundary_depth, boundary_fade)
                 ok = ok & (pair >= tau_p).flatten(1).all(-1)
                 selfc = pair.flatten(1).amin(-1)
             else:
                 selfc = pair.new_full((B,), float("inf"))
     passed = ok & (viol <= limit_tol)
     return CheckBatch(clear, viol, selfc, passed)
+
+
+def _end_geometry(problem, like: torch.Tensor):
+    """({end: centres (B', S, d)}, {end: sphere distances to the scene (B', S)}, {end: pair
+    distances (B', P)} or None) of the start and the goal, in ``like``'s dtype: what
+    :func:`own_check` compares every state with, the same at every check of one problem, so kept
+    in the problem's end cache (shared by its copies with the same ends, scene and robot)."""
+    f = problem.self_collision_factor
+    key = ("own_check", id(problem.robot), id(problem.obstacle), id(f), id(problem.start_state),
+           id(problem.goal_state), like.dtype, like.device)
+    cache = getattr(problem, "_end_cache", None)
+    hit = None if cache is None else cache.get(key)
+    if hit is None:
+        n = problem.dof
+        with torch.no_grad():
+            ends_c = {name: problem.robot.sphere_centers(st[:, :n].to(like))
+                      for name, st in (("start", problem.start_state), ("goal", problem.goal_state))}
+            env = {k: problem.obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}
+            pairs = None if f is None else {k: f.signed_distance_from_centers(c) for k, c in ends_c.items()}
+        # the key's objects are held with the value, so that their ids are not reused meanwhile
+        hit = ((ends_c, env, pairs), (problem.robot, problem.obstacle, f, problem.start_state, problem.goal_state))
+        if cache is not None:
+            cache[key] = hit
+    return hit[0]
 
 
 def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:
@@ -627,7 +659,7 @@ def with_interpolation(problem, k: int):
         return problem
     out = copy.copy(problem)
     out.interpolation = k
-    out.taps = Taps(problem.n_states, problem.dt, problem.dof, k, dtype=problem.dtype, device=problem.device)
+    out.taps = Taps.shared(problem.n_states, problem.dt, problem.dof, k, dtype=problem.dtype, device=problem.device)
     return out
 
 
@@ -765,8 +797,8 @@ def plan_with_defaults(problem, seeds: int | None = None, planner: GVIPlanner | 
     # with the start or the goal itself in collision (with an obstacle or with the robot itself)
     # no plan can pass the own check: plan once; a tight end (its spheres in contact with an obstacle
     # or with each other by at most boundary_depth) is tolerated by the own check
-    boundary_clear = problem.boundary_clear()
     ends = list(problem.boundary_clearance().values()) + list(problem.boundary_self_clearance().values())
+    boundary_clear = all(bool((c >= 0).all()) for c in ends)            # problem.boundary_clear()
     ends_ok = boundary_clear or (st.boundary_depth > 0 and all(bool((c >= -st.boundary_depth).all()) for c in ends))
     rounds_allowed = st.restarts + 1 if ends_ok else 1
     map_done = global_done = False
@@ -974,7 +1006,9 @@ def _straighten_strategy(st: Strategy, slope: float | None = None) -> Strategy:
     """The strategy whose own check the straightening's candidates must pass: ``st`` with
     ``boundary_slope`` at least ``slope`` (default ``st.straighten_slope``; :func:`_kept_slope`),
     so that near a tight end a sphere may leave its contact but not slide along it."""
-    return replace(st, boundary_slope=max(st.boundary_slope, st.straighten_slope if slope is None else slope))
+    out = copy.copy(st)              # st is valid and a slope >= 0 keeps it so: no second validation
+    object.__setattr__(out, "boundary_slope", max(st.boundary_slope, st.straighten_slope if slope is None else slope))
+    return out
 
 
 def _straighten(run, problem, planner, st, res, b):
@@ -1028,8 +1062,9 @@ def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
         def stop(it, x, cost):
             if (it + 1) % every or it + 1 >= last:
                 return False
-            if bool(_strategy_check(problem, x, st).passed.any()):
-                map_passed.append(it + 1)
+            check = _strategy_check(problem, x, st)
+            if bool(check.passed.any()):
+                map_passed.append(check)            # the check of the MAP means handed back
                 return True
             return False
         kw["callback"] = stop
@@ -1040,11 +1075,21 @@ def _map_rescue(run, problem, planner, st, x0, seconds=float("inf")):
     steps = st.map_iterations
     if map_passed and st.map_iterations_passing is not None:     # the MAP itself is the fallback
         steps = st.map_iterations_passing
-    res, check = run("map rescue", _replace(planner, T, steps), problem, gn.mean, lap)
+    start, start_lap, start_check = gn.mean, lap, map_passed[0] if map_passed else None
+    if map_passed and st.map_passing_only:    # the passing MAP mean of lowest MAP cost alone
+        ok = start_check.passed
+        b = int(torch.argmin(torch.where(ok, gn.costs["total"], torch.full_like(gn.costs["total"], float("inf")))))
+        one = slice(b, b + 1)
+        start, start_lap = gn.mean[one], lap.index(one)
+        start_check = CheckBatch(*(None if t is None else t[one] for t in start_check))
+    # no GVI steps: the means are the MAP's, whose check the early stop made
+    res, check = run("map rescue", _replace(planner, T, steps), problem, start, start_lap,
+                     check=start_check if steps == 0 else None)
     res.settings = dict(res.settings, map_iterations=gn.iterations, map_seconds=time.perf_counter() - ts)
     if bool(check.passed.any()):
         return res, check
-    raw, raw_check = run("map path", _replace(planner, T, 0), problem, gn.mean, lap)
+    raw, raw_check = run("map path", _replace(planner, T, 0), problem, gn.mean, lap,
+                         check=map_passed[0] if map_passed else None)
     return _raw_or(run, raw, raw_check, res, check)
 
 

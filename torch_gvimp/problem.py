@@ -240,21 +240,35 @@ class Problem:
     def boundary_clearance(self) -> dict:
         """{"start": (B,), "goal": (B,)} smallest sphere clearance sdf(c) − r of the start and goal
         configurations (negative: the user's start or goal collides)."""
-        with torch.no_grad():
+        def compute():
             return {name: self.obstacle.clearance(s[:, : self.dof])
                     for name, s in (("start", self.start_state), ("goal", self.goal_state))}
+        return self._ends_once("clearance", self.obstacle, compute)
 
     def boundary_self_clearance(self) -> dict:
         """{"start": (B,), "goal": (B,)} smallest sphere-pair clearance ‖c_i − c_j‖ − r_i − r_j of
         the start and goal configurations (negative: it collides with itself; +inf without a
         self-collision factor)."""
-        with torch.no_grad():
+        def compute():
             out = {}
             for name, s in (("start", self.start_state), ("goal", self.goal_state)):
                 q = s[:, : self.dof]
                 out[name] = (torch.full(q.shape[:1], math.inf, dtype=q.dtype, device=q.device)
                              if self.self_collision_factor is None else self.self_collision_factor.clearance(q))
             return out
+        return self._ends_once("self clearance", self.self_collision_factor, compute)
+
+    def _ends_once(self, name: str, factor, compute) -> dict:
+        """``compute()`` (a dict of detached tensors of the start and goal), computed once per
+        (name, factor, start, goal) in the end cache (the problem's copies share it); a fresh dict."""
+        key = (name, id(factor), id(self.start_state), id(self.goal_state))
+        hit = self._end_cache.get(key)
+        if hit is None:
+            with torch.no_grad():
+                value = compute()
+            # the key's objects are held with the value, so that their ids are not reused meanwhile
+            hit = self._end_cache[key] = (value, factor, self.start_state, self.goal_state)
+        return dict(hit[0])
 
     def boundary_clear(self) -> bool:
         """Whether every start and goal is clear of the obstacles (:meth:`boundary_clearance` ≥ 0)

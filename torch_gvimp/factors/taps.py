@@ -17,6 +17,10 @@ from .gp import gp_interpolation
 
 __all__ = ["Taps"]
 
+#: Taps.shared's built taps, oldest first, at most _SHARED_MAX of them
+_SHARED: dict = {}
+_SHARED_MAX = 64
+
 
 class Taps:
     """Tap maps and activity mask of a trajectory with N support states.
@@ -46,6 +50,24 @@ class Taps:
         mask = torch.ones(n_states - 1, interpolation + 1, dtype=torch.bool, device=device)
         mask[0, 0] = False
         self.mask = mask
+
+    @classmethod
+    def shared(cls, n_states: int, dt, n: int, interpolation: int = 0, *, dtype=torch.float64, device=None) -> "Taps":
+        """The same as ``Taps(...)``, built once per (N, dt, n, k, dtype, device) and shared: the own
+        check and the polish ask for the same dense taps at every stage of every plan, and building
+        their k GP interpolation maps costs more than using them. Taps are not changed after they
+        are built. A ``dt`` that is a tensor needing gradients is never shared."""
+        if isinstance(dt, torch.Tensor):
+            if dt.requires_grad or dt.numel() != 1:
+                return cls(n_states, dt, n, interpolation, dtype=dtype, device=device)
+            dt = float(dt)
+        key = (int(n_states), float(dt), int(n), int(interpolation), dtype, None if device is None else str(torch.device(device)))
+        out = _SHARED.get(key)
+        if out is None:
+            if len(_SHARED) >= _SHARED_MAX:
+                _SHARED.pop(next(iter(_SHARED)))
+            out = _SHARED[key] = cls(n_states, dt, n, interpolation, dtype=dtype, device=device)
+        return out
 
     @property
     def times(self) -> torch.Tensor:

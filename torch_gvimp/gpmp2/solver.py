@@ -61,8 +61,9 @@ def _residual_jacobian(factor, z: torch.Tensor, epsilon=None):
 
 
 def _gauss_newton_terms(problem, f, x, centers=None):
-    """(factor, JᵀW e (B, N−1, J, r), JᵀW J (B, N−1, J, r, r)) of a least-squares state factor at
-    its taps, ψ = ½ W ‖e‖² (the factor's ``error`` and ``weight``).
+    """(factor, JᵀW e (B, N−1, J, r), JᵀW J (B, N−1, J, r, r), Σ_taps ψ (B,)) of a least-squares
+    state factor at its taps, ψ = ½ W ‖e‖² (the factor's ``error`` and ``weight``; the last is the
+    factor's part of :func:`map_cost`, from the same residuals).
 
     centers: a dict shared by the factors of one call, holding for each ``sphere_robot`` (keyed
     on (robot, taps, rows)) its centres and their Jacobian at these taps, computed on first use."""
@@ -87,7 +88,8 @@ def _gauss_newton_terms(problem, f, x, centers=None):
     e = e.reshape(*shape, -1) * mask[..., None]
     Jz = Jz.reshape(*shape, -1, f.rows) * mask[..., None, None]
     W = torch.as_tensor(f.weight, dtype=x.dtype, device=x.device)
-    return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz)
+    psi = 0.5 * W * e.square().flatten(1).sum(-1)                                      # (B,)
+    return f, W * (Jz.mT @ e.unsqueeze(-1)).squeeze(-1), W * (Jz.mT @ Jz), psi
 
 
 @dataclass
@@ -156,14 +158,26 @@ class GPMP2:
     def gauss_newton(self, problem, x: torch.Tensor):
         """g (B, N, D) and the Gauss–Newton H (BlockTridiag) of the MAP objective (with
         ``prior_scale``) at trajectories x (B, N, D)."""
+        g, H, _ = self.gauss_newton_and_cost(problem, x)
+        return g, H
+
+    def gauss_newton_and_cost(self, problem, x: torch.Tensor):
+        """g (B, N, D), the Gauss–Newton H (BlockTridiag) and the :func:`map_cost` parts (dict of
+        (B,)) at trajectories x (B, N, D), the costs from the same residuals as g and H (one
+        evaluation of the state factors for both)."""
         centers: dict = {}                  # sphere centres and ∂c/∂q, once per robot for this x
-        g, diag, lower = assemble(problem, x, (_gauss_newton_terms(problem, f, x, centers)
-                                               for f in problem.state_factors))
+        terms = [_gauss_newton_terms(problem, f, x, centers) for f in problem.state_factors]
+        g, diag, lower = assemble(problem, x, (t[:3] for t in terms))
+        cost = {"prior": problem.prior_cost(x)}
+        for f, _, _, psi in terms:
+            cost[f.name] = cost.get(f.name, 0) + psi
+        cost["total"] = sum(cost.values())
         extra = float(self.prior_scale) - 1.0
         if extra != 0.0:                    # the GP prior's share, weighted by prior_scale
             gd, gl = problem.gp.hessian_blocks(x.shape[0], problem.n_states)
             g, diag, lower = g + extra * problem.gp.gradient(x), diag + extra * gd, lower + extra * gl
-        return g, BlockTridiag(diag, lower)
+            cost["total"] = cost["total"] + extra * problem.gp.cost(x)
+        return g, BlockTridiag(diag, lower), cost
 
     def solve(self, problem, init_mean: torch.Tensor | None = None, seeds: int = 1, generator=None,
               seed_std: float = 1.0) -> PlanResult:
@@ -187,7 +201,9 @@ class GPMP2:
         if problem.batch_size not in (1, B):
             problem = problem.repeat(B // problem.batch_size)
         lam = torch.full((B,), self.damping, dtype=x.dtype, device=x.device)
-        cost = map_cost(problem, x, self.prior_scale)
+        # one evaluation of the state factors per iteration: at x_new, g, H and the cost together;
+        # an element that rejects its step keeps its g and H (the factors act per element)
+        g, H, cost = self.gauss_newton_and_cost(problem, x)
         hist = {k: [v.detach()] for k, v in cost.items()}
         hist["damping"] = [lam.clone()]
         done = torch.zeros(B, dtype=torch.bool, device=x.device)
@@ -197,16 +213,19 @@ class GPMP2:
             from tqdm.auto import tqdm
             bar = tqdm(total=self.iterations, desc="GPMP2", leave=False)
         for it in range(self.iterations):
-            g, H = self.gauss_newton(problem, x)
             dH = torch.diagonal(H.diag, dim1=-2, dim2=-1)
             damped = BlockTridiag(H.diag + (lam[:, None, None] * dH).diag_embed(), H.lower)
             dx = -damped.solve(g)
             dx = torch.where(torch.isfinite(dx), dx, torch.zeros_like(dx))
             x_new = x + dx
-            c_new = map_cost(problem, x_new, self.prior_scale)
+            g_new, H_new, c_new = self.gauss_newton_and_cost(problem, x_new)
             better = (c_new["total"] < cost["total"]) & ~done
             rel = (cost["total"] - c_new["total"]) / cost["total"].abs().clamp_min(1e-30)
-            x = torch.where(better[:, None, None], x_new, x)
+            b3 = better[:, None, None]
+            x = torch.where(b3, x_new, x)
+            g = torch.where(b3, g_new, g)
+            H = BlockTridiag(torch.where(b3[..., None], H_new.diag, H.diag),
+                             torch.where(b3[..., None], H_new.lower, H.lower))
             cost = {k: torch.where(better, c_new[k], v) for k, v in cost.items()}
             lam = torch.where(better, (lam / self.damping_down).clamp_min(self.min_damping),
                               torch.where(done, lam, lam * self.damping_up))
@@ -223,7 +242,6 @@ class GPMP2:
                 break
         if bar is not None:
             bar.close()
-        _, H = self.gauss_newton(problem, x)
         chol = H.factor()
         cov_diag, cov_lower = chol.selected_inverse()
         costs = dict(cost)

@@ -371,6 +371,21 @@ def srdf_path_for(sphere_file: str | Path) -> Path:
 
 
 def _from_srdf(robot, path) -> SelfPairs:
+    """:class:`SelfPairs` of ``robot`` from the SRDF at ``path``, read once per robot object and
+    file version (path and modification time), then cached on the robot."""
+    p = Path(path)
+    try:
+        stamp = p.stat().st_mtime_ns
+    except OSError:
+        stamp = None
+    cache = robot.__dict__.setdefault("_srdf_pairs_cache", {})
+    key = (str(p), stamp)
+    if stamp is None or key not in cache:
+        cache[key] = _read_srdf_pairs(robot, p)
+    return cache[key]
+
+
+def _read_srdf_pairs(robot, path) -> SelfPairs:
     entries = parse_srdf(path, robot)
     skip = {frozenset((a, b)): reason for a, b, reason in entries}
     adjacent = adjacent_link_pairs(robot)
