@@ -14,6 +14,10 @@ WALL = torch.tensor([[0.0, 0.0]], dtype=torch.float64)       # a wall x ∈ [−
 WALL_S = torch.tensor([[1.0, 10.0]], dtype=torch.float64)
 
 
+#: the stages of these tests without the clock, the MAP or the polish: round 0, the global round, one restart
+PLAIN_STAGES = dict(time_budget=0, map_rescue=False, polish_iterations=0, restarts=1)
+
+
 def wall_problem(goal_x: float):
     """A point robot (radius 0.5) from x = 4 to a goal at goal_x right of the wall: its sphere
     clearance at the goal is goal_x − 1 (negative: in contact)."""
@@ -430,6 +434,61 @@ def test_global_path_before_polish_checks_the_found_paths_before_paying_for_the_
     late_names = [s.stage for s in late.report.stages]
     g = late_names.index("global")
     assert late_names[g + 1] == "polish global", late_names
+
+
+def sliding_to_the_tight_goal(p):
+    """A mean (1, N, 4) from x = 4 to 4 cm right of the wall at y = 0.4, then in two segments
+    along the wall down to the tight goal (0.99, 0): near the goal it slides along its contact."""
+    N, k = p.n_states, 2
+    s = torch.linspace(0, 1, N - k, dtype=torch.float64)
+    xs = torch.cat([4 + (1.03 - 4) * s, torch.tensor([1.01, 0.99], dtype=torch.float64)])
+    ys = torch.cat([0.4 * s, torch.tensor([0.2, 0.0], dtype=torch.float64)])
+    q = torch.stack([xs, ys], -1)
+    v = torch.zeros_like(q)
+    v[1:-1] = (q[2:] - q[:-2]) / (2 * float(p.dt))
+    return torch.cat([q, v], -1)[None]
+
+
+def test_a_found_path_that_slides_along_a_tight_goals_contact_is_not_handed_out(monkeypatch):
+    """The RRT means own-checked as they were found ("global path") are held to
+    ``global_path_slope``: a path that reaches a grasp sliding along its contact passes the plain
+    tolerance (slope 0) and is handed out, but not at 0.05, the 3-D arms' default; a path that
+    leaves the goal head-on passes at 0.05. Here every GVI solve is made to end in the wall, so
+    only the found paths can pass."""
+    from torch_gvimp import seeding
+    p = wall_problem(0.99)
+    st = tgd._strategy(p, PLAIN_STAGES)
+    slide = sliding_to_the_tight_goal(p)
+    head_on = p.prior_mean(1)                               # along y = 0, away from the wall
+    assert bool(tgd._strategy_check(p, slide, tgd._sloped_strategy(st, 0.0)).passed[0])
+    assert not bool(tgd._strategy_check(p, slide, tgd._sloped_strategy(st, 0.05)).passed[0])
+    assert bool(tgd._strategy_check(p, head_on, tgd._sloped_strategy(st, 0.05)).passed[0])
+    assert tgd.KINDS["arm3d"].strategy.global_path_slope == 0.05
+
+    solve = tg.GVIPlanner.solve
+
+    def into_the_wall(self, problem, init_mean=None, init_precision=None, **k):
+        r = solve(self, problem, init_mean=init_mean, init_precision=init_precision, **k)
+        if self.iterations > 0:                             # every GVI solve; the found paths stay
+            r.mean = r.mean.clone()
+            r.mean[:, 1:-1, 0] = 0.0
+        return r
+    monkeypatch.setattr(tg.GVIPlanner, "solve", into_the_wall)
+    K = tgd.default_seeds(p.robot)
+    monkeypatch.setattr(seeding, "global_seed_means", lambda *a, **k: slide.expand(K, -1, -1).clone())
+    base = dict(PLAIN_STAGES, global_path_before_polish=True)
+    plain = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=base)
+    sloped = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0),
+                                    strategy=dict(base, global_path_slope=0.05))
+    by = {s.stage: s for s in plain.report.stages}
+    assert plain.report.passed and by["global path"].passed == K
+    torch.testing.assert_close(plain.mean[plain.report.best_index], slide[0])
+    by = {s.stage: s for s in sloped.report.stages}
+    assert by["global path"].passed == 0 and not sloped.report.passed
+    monkeypatch.setattr(seeding, "global_seed_means", lambda *a, **k: head_on.expand(K, -1, -1).clone())
+    straight = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0),
+                                      strategy=dict(base, global_path_slope=0.05))
+    assert straight.report.passed and {s.stage: s for s in straight.report.stages}["global path"].passed == K
 
 
 def test_the_map_stage_starts_from_the_kinds_gpmp2_and_hands_out_the_map_when_gvi_leaves_it(monkeypatch):

@@ -92,6 +92,34 @@ def test_batched_equals_looped(wam):
     torch.testing.assert_close(f.clearance(q), torch.stack([f.clearance(q[i]) for i in range(3)]))
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_compiled_pair_kernels_equal_the_torch_path(wam, dtype, monkeypatch):
+    """The numba loops over pairs give the torch GEMM path's distances and Jacobians (the UR5's
+    plate rows included), with u = 0 where two centres coincide, in float32 and float64."""
+    from torch_gvimp.factors import self_collision as scm
+    if not scm._kernel_usable(torch.zeros(1, 2, 3, dtype=dtype)):
+        pytest.skip("numba self-collision kernels not available")
+    ur5 = tg.robots.load("ur5")
+    for robot in (wam, ur5):
+        f = SelfCollisionFactor(robot, sp.pairs_for(robot), epsilon=0.03, sigma_self=2e-4)
+        lo, hi = (t.to(dtype) for t in robot.joint_limits)
+        q = lo + torch.rand(40, robot.dof, generator=torch.Generator().manual_seed(2), dtype=dtype) * (hi - lo)
+        c = robot.sphere_centers(q)
+        i, j = (int(v) for v in f.pairs[0])
+        c[0, j] = c[0, i]                                             # one pair's centres coincide
+        jac = torch.randn(*c.shape, robot.dof, generator=torch.Generator().manual_seed(3), dtype=dtype)
+        fast = f.signed_distance_from_centers(c), *f._distance_jacobian(c, jac)
+        monkeypatch.setattr(scm, "_kernel_usable", lambda *t: False)
+        slow = f.signed_distance_from_centers(c), *f._distance_jacobian(c, jac)
+        monkeypatch.undo()
+        tol = dict(rtol=0, atol=1e-12) if dtype == F64 else dict(rtol=0, atol=2e-5)
+        for a, b in zip(fast, slow):
+            assert a.dtype == dtype and a.shape == b.shape
+            torch.testing.assert_close(a, b, **tol)
+        assert float(fast[2][0, 0].abs().max()) == 0.0                # u = 0 at the coincident pair
+        assert float(fast[2].abs().max()) > 0.1
+
+
 def test_bad_arguments_are_named():
     robot = TwoSpheres()
     with pytest.raises(ValueError, match=r"\(P, 2\)"):

@@ -31,7 +31,8 @@ def wam_desk():
 
 
 class CountingRobot:
-    """Wraps a robot and counts its sphere_centers calls."""
+    """Wraps a robot and counts its sphere-centre passes: sphere_centers calls, and the compiled
+    kernel's centres-with-Jacobian calls (one pass each)."""
 
     def __init__(self, robot):
         self.robot, self.calls = robot, 0
@@ -42,6 +43,11 @@ class CountingRobot:
     def sphere_centers(self, q):
         self.calls += 1
         return self.robot.sphere_centers(q)
+
+    def compiled_sphere_jacobian(self, q):
+        got = self.robot.compiled_sphere_jacobian(q)
+        self.calls += got is not None            # None: the forward-mode pass counts instead
+        return got
 
 
 def _folded_mean(p):
@@ -146,6 +152,38 @@ def test_sphere_centre_jacobian_through_a_mimic_joint():
     ref = torch.stack([ref[m, :, :, m] for m in range(4)])
     torch.testing.assert_close(J, ref, rtol=1e-12, atol=1e-12)
     assert float(J[..., -1].abs().max()) > 0.5          # the finger coordinate moves finger spheres
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_compiled_fk_equals_the_torch_path(dtype, monkeypatch):
+    """The numba FK kernel gives the torch path's sphere centres and forward-mode Jacobian, on the
+    shipped UR5 and on the Panda with its mimic finger (θ = A [q; 1], a prismatic joint); it
+    stands aside where an autograd graph is asked for."""
+    from torch_gvimp.robots import urdf as U
+    from torch_gvimp.robots.registry import robots_dir
+    if not U._fk_kernel_usable(torch.zeros(1, 2, dtype=dtype)):
+        pytest.skip("numba FK kernel not available")
+    panda = U.URDFRobot(robots_dir() / "panda" / "panda.urdf", spheres=robots_dir() / "panda" / "spheres.yaml")
+    for robot in (tg.robots.load("ur5"), panda):
+        lo, hi = (t.to(dtype) for t in robot.joint_limits)
+        q = lo + (hi - lo) * torch.rand(3, 6, robot.dof, dtype=dtype, generator=torch.Generator().manual_seed(7))
+        c = robot.sphere_centers(q)
+        cj, J = robot.compiled_sphere_jacobian(q.reshape(-1, robot.dof))
+        monkeypatch.setattr(U, "_fk_kernel_usable", lambda q: False)
+        assert robot.compiled_sphere_jacobian(q.reshape(-1, robot.dof)) is None
+        c_ref = robot.sphere_centers(q)
+        cj_ref, J_ref = sphere_centers_jacobian(robot, q.reshape(-1, robot.dof))       # forward-mode AD
+        monkeypatch.undo()
+        tol = dict(rtol=0, atol=1e-12) if dtype == F64 else dict(rtol=0, atol=1e-5)
+        assert c.dtype == dtype and c.shape == c_ref.shape == (3, 6, robot.num_spheres, 3)
+        torch.testing.assert_close(c, c_ref, **tol)
+        torch.testing.assert_close(cj, c_ref.reshape(cj.shape), **tol)
+        torch.testing.assert_close(J, J_ref, **tol)
+        assert float(J.abs().max()) > 0.5
+    qg = torch.zeros(2, panda.dof, dtype=dtype, requires_grad=True)
+    assert panda.compiled_sphere_jacobian(qg) is None                   # a graph asked for: torch's FK
+    panda.sphere_centers(qg).sum().backward()
+    assert qg.grad is not None and float(qg.grad.abs().sum()) > 0
 
 
 def autograd_gauss_newton_terms(p, x, f):

@@ -82,7 +82,7 @@ def test_around_a_wall_the_plan_moves_toward_the_prior_mean_as_far_as_the_own_ch
     assert not bool(tgd._strategy_check(p, m[None], st).passed[0])          # the line crosses the wall
     s = torch.arange(8, 0, -1, dtype=mu.dtype) / 8
     cand = mu + s[:, None, None] * (m - mu)
-    ok = tgd._strategy_check(p, cand, tgd._straighten_strategy(st)).passed
+    ok = tgd._strategy_check(p, cand, tgd._sloped_strategy(st)).passed
     first = int(torch.nonzero(ok)[0])
     assert 0 < first and not bool(ok[:first].any())
     torch.testing.assert_close(r.mean[k], cand[first])
@@ -124,7 +124,7 @@ def test_the_straight_path_may_leave_a_tight_goal_but_not_slide_along_its_contac
     torch.testing.assert_close(slid.mean[slid.report.best_index], m)
     st = tgd._strategy(p, dict(PLAIN, straighten=8))
     assert st.straighten_slope == 0.5 and st.boundary_slope == 0.0
-    sst = tgd._straighten_strategy(st)
+    sst = tgd._sloped_strategy(st)
     assert sst.boundary_slope == 0.5 and not bool(tgd._strategy_check(p, m[None], sst).passed[0])
     r = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=dict(PLAIN, straighten=8))
     plain = tgd.plan_with_defaults(p, generator=torch.Generator().manual_seed(0), strategy=PLAIN)
@@ -165,9 +165,9 @@ def test_the_slope_a_mean_keeps_is_the_largest_step_below_its_slope_off_the_cont
     m = p.prior_mean()
     assert tgd.SLOPE_STEPS == (1.0, 0.6, 0.3, 0.1) and st.straighten_slope == 0.5
     assert tgd._kept_slope(p, m[0], st) == pytest.approx(kept)
-    assert bool(tgd._strategy_check(p, m, tgd._straighten_strategy(st, kept)).passed[0])
+    assert bool(tgd._strategy_check(p, m, tgd._sloped_strategy(st, kept)).passed[0])
     above = [k for k in (0.05, 0.15, 0.3, 0.5) if k > kept + 1e-9]
-    assert not any(bool(tgd._strategy_check(p, m, tgd._straighten_strategy(st, k)).passed[0]) for k in above)
+    assert not any(bool(tgd._strategy_check(p, m, tgd._sloped_strategy(st, k)).passed[0]) for k in above)
 
 
 def test_a_plan_that_leaves_its_goal_at_a_slope_may_be_straightened_to_a_path_that_keeps_it():
@@ -187,7 +187,7 @@ def test_a_plan_that_leaves_its_goal_at_a_slope_may_be_straightened_to_a_path_th
     assert tgd._kept_slope(p, mu, st) == pytest.approx(0.15)
     sc = torch.arange(4, 0, -1, dtype=mu.dtype) / 4
     cand = mu + sc[:, None, None] * (m - mu)
-    assert not bool(tgd._strategy_check(p, cand, tgd._straighten_strategy(st)).passed.any())
+    assert not bool(tgd._strategy_check(p, cand, tgd._sloped_strategy(st)).passed.any())
     r = tgd.plan_with_defaults(p, planner=tg.GVIPlanner(iterations=0), init_mean=mu[None],
                                strategy=dict(PLAIN, straighten=4, seeds=1))
     assert [x.stage for x in r.report.stages] == ["plan 0", "straighten"]

@@ -158,6 +158,11 @@ class Strategy:
         global_path_before_polish: when GVI-MP from the RRT means has no passing mean, own-check
             the RRT means themselves before the round's polish, and polish only when none of them
             passes (else the polish first, and the RRT means last).
+        global_path_slope: the ``boundary_slope`` (at least) of the own check of the RRT means
+            themselves: near a tight end a found path may leave its contact but not slide along it
+            (0: the strategy's own ``boundary_slope``). A path of straight joint-space edges,
+            shortcut on the spheres, can approach a grasp sideways, which the plain tolerance passes
+            and the meshes refuse.
         global_init_precision: Λ₀ = global_init_precision·I of the round planned from the RRT
             means (a tight initial covariance keeps the first samples near the found way; the
             default 20 spreads them through the obstacles the path threads).
@@ -235,6 +240,7 @@ class Strategy:
     global_searches: int | None = None
     global_shortcut_rounds: int = 20
     global_path_before_polish: bool = False
+    global_path_slope: float = 0.0
     global_init_precision: float = 2000.0
     boundary_depth: float = 0.08
     boundary_fade: float = 0.2
@@ -289,6 +295,8 @@ class Strategy:
                       "most RRT-Connect paths of the global round (null: one per seed)", 2)
         c.integer("global_shortcut_rounds", self.global_shortcut_rounds, 0, 1000,
                   "shortcut rounds of each RRT-Connect path", 8)
+        c.nonnegative("global_path_slope", self.global_path_slope,
+                      "clearance near a tight end asked of the RRT paths per metre a sphere moved", 0.05)
         c.positive("global_init_precision", self.global_init_precision,
                    "initial precision of the round planned from the global seeds", 2000)
         c.nonnegative("boundary_depth", self.boundary_depth, "deepest tolerated contact of a tight start or goal (m)", 0.08)
@@ -402,8 +410,12 @@ KINDS = {
         # session's caches; success 68 -> 68 and 68 -> 69 of 70; smoothness per problem median
         # 1.00-1.01 of the old. No GVI steps at all there was 0.56-0.67 s, but left some plans 4-7x
         # rougher: the MAP's softer prior leaves a rough mean that the GVI steps smooth)
+        # global_path_slope 0.05: the RRT means handed out as they were found leave a tight end
+        # without sliding along its contact (sessions 19-20: of 21 such plans, the 2 the meshes
+        # refused, both table picks whose hand slid along its object, fail the own check at 0.05,
+        # and 17 of the other 19 pass it)
         strategy=Strategy(seeds=4, check_clearance=0.005, seed_std=9.0, map_first=True, map_before_plan=True,
-                          global_after_map=True, global_path_before_polish=True,
+                          global_after_map=True, global_path_before_polish=True, global_path_slope=0.05,
                           map_gn_iterations=20, map_passing_only=True,
                           map_gn_check_every=10, map_iterations_passing=4, global_searches=2,
                           global_shortcut_rounds=8, check_exact_clearance=0.002, refine_iterations=8,
@@ -953,15 +965,21 @@ def _global_round(run, polished, problem, planner, st, K, generator, seconds):
         return None
     pl = _replace(planner, None, planner.iterations, init_precision=st.global_init_precision)
     as_found = _replace(planner, planner.temperature_at(0), 0)     # the found paths, just checked
+
+    def found_paths():
+        """The RRT means themselves as candidates, own-checked at ``global_path_slope``."""
+        check = (_strategy_check(problem, g, _sloped_strategy(st, st.global_path_slope))
+                 if st.global_path_slope > 0 else None)
+        return run("global path", as_found, problem, g, check=check)
     res, check = run("global", pl, problem, g)
     # GVI-MP left the way the search found: hand out the found path if the own check passes it,
     # before the polish is paid for (global_path_before_polish) or after it
     if st.global_path_before_polish and not bool(check.passed.any()):
-        res, check = _raw_or(run, *run("global path", as_found, problem, g), res, check)
+        res, check = _raw_or(run, *found_paths(), res, check)
     res, check = polished("global", res, check)          # unchanged when one already passes
     if bool(check.passed.any()) or st.global_path_before_polish:
         return res, check
-    return _raw_or(run, *run("global path", as_found, problem, g), res, check)
+    return _raw_or(run, *found_paths(), res, check)
 
 
 def _refine(run, problem, planner, st, T_end, res, b):
@@ -1002,10 +1020,11 @@ def _kept_slope(problem, mean: torch.Tensor, st: Strategy) -> float:
     return float(ks[int(torch.nonzero(ok)[0])] if bool(ok.any()) else ks[-1])
 
 
-def _straighten_strategy(st: Strategy, slope: float | None = None) -> Strategy:
-    """The strategy whose own check the straightening's candidates must pass: ``st`` with
-    ``boundary_slope`` at least ``slope`` (default ``st.straighten_slope``; :func:`_kept_slope`),
-    so that near a tight end a sphere may leave its contact but not slide along it."""
+def _sloped_strategy(st: Strategy, slope: float | None = None) -> Strategy:
+    """``st`` with ``boundary_slope`` at least ``slope`` (default ``st.straighten_slope``), so that
+    near a tight end a sphere may leave its contact but not slide along it: the own check of the
+    straightening's candidates (at the slope :func:`_kept_slope` finds) and of the RRT means
+    (``global_path_slope``)."""
     out = copy.copy(st)              # st is valid and a slope >= 0 keeps it so: no second validation
     object.__setattr__(out, "boundary_slope", max(st.boundary_slope, st.straighten_slope if slope is None else slope))
     return out
@@ -1014,7 +1033,7 @@ def _straighten_strategy(st: Strategy, slope: float | None = None) -> Strategy:
 def _straighten(run, problem, planner, st, res, b):
     """The straightening (``st.straighten`` = n candidates) of row b of the stage result ``res``,
     the plan to be handed out: μ + s (m − μ), m = ``problem.prior_mean()``, s = 1, (n − 1)/n, …,
-    1/n. s = 1 is own-checked first with :func:`_straighten_strategy` (most plans that the
+    1/n. s = 1 is own-checked first with :func:`_sloped_strategy` (most plans that the
     straight path clears stop here); when it fails, the candidates are checked in one batch with
     the slope μ keeps (:func:`_kept_slope`; s = 1 again when that is below ``straighten_slope``).
     Returns (result, check) of one row, the largest s that passes, with row b's precision
@@ -1024,14 +1043,14 @@ def _straighten(run, problem, planner, st, res, b):
     s = torch.arange(n, 0, -1, dtype=mu.dtype, device=mu.device) / n                        # (n,)
     cand = mu + s[:, None, None] * (problem.prior_mean(1)[0].to(mu) - mu)                    # (n, N, D)
     k, check = None, None
-    c = _strategy_check(problem, cand[:1], _straighten_strategy(st))
+    c = _strategy_check(problem, cand[:1], _sloped_strategy(st))
     if bool(c.passed[0]):
         k, check = 0, c
     else:
         slope = _kept_slope(problem, mu, st)
         part = slice(1 if slope >= st.straighten_slope else 0, n)
         if part.start < n:
-            c = _strategy_check(problem, cand[part], _straighten_strategy(st, slope))
+            c = _strategy_check(problem, cand[part], _sloped_strategy(st, slope))
             if bool(c.passed.any()):
                 i = int(torch.nonzero(c.passed)[0])
                 k, check = part.start + i, CheckBatch(*(None if t is None else t[i:i + 1] for t in c))

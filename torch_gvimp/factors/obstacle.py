@@ -78,8 +78,14 @@ def sphere_centers_jacobian(robot, q: torch.Tensor):
     """Sphere centres c(q) (M, S, d) and their Jacobian ∂c/∂q (M, S, d, n) at q (M, n).
 
     One forward-mode pass over an n-fold batch (tangent e_k in copy k) instead of one reverse
-    pass per output row: n passes' worth of work for any number of spheres."""
+    pass per output row: n passes' worth of work for any number of spheres; a robot with
+    ``compiled_sphere_jacobian`` (a URDF arm, on a CPU) gives both from its compiled FK kernel.
+    The Jacobian is of the detached q: no autograd graph either way."""
     import torch.autograd.forward_ad as fwAD
+    compiled = getattr(robot, "compiled_sphere_jacobian", None)      # a URDF arm on a CPU: one compiled pass
+    got = compiled(q.detach()) if compiled is not None else None
+    if got is not None:
+        return got
     M, n = q.shape
     q = q.detach()
     primal = q.unsqueeze(0).expand(n, M, n).contiguous()

@@ -17,12 +17,17 @@ hinges are the P sphere pairs, then these rows grouped by link.
 The pair differences c_i − c_j are one matrix product with a constant (S, P) matrix of ±1
 (:attr:`SelfCollisionFactor.difference`), so the whole batch, every tap and every pair is one
 GEMM, with no gather and no Python loop. The norm has a finite gradient where two centres
-coincide (zero there, the subgradient of ‖·‖ at 0 of least norm).
+coincide (zero there, the subgradient of ‖·‖ at 0 of least norm). On a CPU, where no autograd
+graph is asked for, compiled loops (numba, :mod:`._pair_kernels`) compute the same distances and
+Jacobians pair by pair instead: the GEMM does S times the work of the differences it forms, and
+was the largest part of a Gauss–Newton step on the Panda (``TORCH_GVIMP_NO_NUMBA=1`` switches
+them off).
 """
 from __future__ import annotations
 
 import torch
 
+from ..linalg import fastcpu
 from .obstacle import SphereHingeFactor
 
 __all__ = ["SelfCollisionFactor", "pair_distance"]
@@ -39,6 +44,37 @@ def pair_distance(centers: torch.Tensor, difference: torch.Tensor) -> torch.Tens
     # graph, so coincident centres get gradient 0 instead of NaN (distances are unchanged above it)
     dist = sq.clamp_min(torch.finfo(sq.dtype).tiny).sqrt()
     return dist.reshape(*lead, -1)
+
+
+def _warm_kernels():
+    from . import _pair_kernels
+    _pair_kernels.warm_up()
+
+
+_kernels_ready = fastcpu.loader(_warm_kernels, "self-collision kernels", "the torch path")
+
+
+def _kernel_usable(centers: torch.Tensor, *others: torch.Tensor) -> bool:
+    """True when the compiled pair kernels may stand in for the torch path: CPU, float32/float64,
+    no autograd graph asked for, numba available and the kernels loaded."""
+    if not fastcpu.available():
+        return False
+    for t in (centers,) + others:
+        if t.device.type != "cpu" or t.dtype not in (torch.float32, torch.float64):
+            return False
+        if t.requires_grad and torch.is_grad_enabled():
+            return False
+    return _kernels_ready()
+
+
+def _kernel_distances(centers: torch.Tensor, ii: torch.Tensor, jj: torch.Tensor) -> torch.Tensor:
+    """‖c_i − c_j‖ by the compiled kernel: centers (..., S, d) → (..., P)."""
+    from . import _pair_kernels
+    lead, S, d = centers.shape[:-2], centers.shape[-2], centers.shape[-1]
+    c = centers.detach().reshape(-1, S, d).contiguous()
+    out = torch.empty(c.shape[0], ii.shape[0], dtype=c.dtype)
+    _pair_kernels._distances(c.numpy(), ii.numpy(), jj.numpy(), float(torch.finfo(c.dtype).tiny), out.numpy())
+    return out.reshape(*lead, -1)
 
 
 class SelfCollisionFactor(SphereHingeFactor):
@@ -92,6 +128,8 @@ class SelfCollisionFactor(SphereHingeFactor):
         diff[pairs[:, 1], cols] = -1.0
         #: (S, P) column p = e_i − e_j, so that centresᵀ · difference = c_i − c_j
         self.difference = diff
+        #: (P,) the pairs' sphere indices i and j, contiguous, for the compiled kernels
+        self._ii, self._jj = pairs[:, 0].contiguous(), pairs[:, 1].contiguous()
         self._cache: dict = {}
 
     @property
@@ -126,7 +164,9 @@ class SelfCollisionFactor(SphereHingeFactor):
         """‖c_i − c_j‖ − r_i − r_j of every pair, then sdf_L(c_j) − r_j of every exact-link row:
         centers (..., S, d) → (..., K), K = :attr:`num_pairs`."""
         diff, rsum, exact = self._consts(centers)
-        if diff.shape[1]:
+        if diff.shape[1] and _kernel_usable(centers):
+            d = _kernel_distances(centers, self._ii, self._jj) - rsum
+        elif diff.shape[1]:
             d = pair_distance(centers, diff) - rsum
         else:
             d = centers.new_zeros(centers.shape[:-2] + (0,))
@@ -139,14 +179,23 @@ class SelfCollisionFactor(SphereHingeFactor):
         u_p = (c_i − c_j) / ‖c_i − c_j‖ (0 where the centres coincide, as the autograd of
         :func:`pair_distance`), from the centres (M, S, d) and ∂c/∂q (M, S, d, n)."""
         diff_m, rsum, exact = self._consts(centers)
-        delta = centers.permute(0, 2, 1) @ diff_m                       # (M, d, P) c_i − c_j
-        sq = delta.square().sum(1)                                      # (M, P)
-        tiny = torch.finfo(sq.dtype).tiny
-        dist = sq.clamp_min(tiny).sqrt()
-        u = torch.where(sq > tiny, 1.0 / dist, torch.zeros_like(dist)).unsqueeze(1) * delta   # (M, d, P)
-        jdelta = (jac.permute(0, 2, 3, 1) @ diff_m)                     # (M, d, n, P) ∂(c_i − c_j)/∂q
-        ddist = (u.unsqueeze(2) * jdelta).sum(1)                        # (M, n, P)
-        d, dd = dist - rsum, ddist.mT
+        if _kernel_usable(centers, jac):
+            from . import _pair_kernels
+            c, J = centers.detach().contiguous(), jac.detach().contiguous()
+            dist = torch.empty(c.shape[0], self._ii.shape[0], dtype=c.dtype)
+            dd = torch.empty(c.shape[0], self._ii.shape[0], J.shape[-1], dtype=c.dtype)
+            _pair_kernels._distance_jacobian(c.numpy(), J.numpy(), self._ii.numpy(), self._jj.numpy(),
+                                             float(torch.finfo(c.dtype).tiny), dist.numpy(), dd.numpy())
+            d = dist - rsum
+        else:
+            delta = centers.permute(0, 2, 1) @ diff_m                   # (M, d, P) c_i − c_j
+            sq = delta.square().sum(1)                                  # (M, P)
+            tiny = torch.finfo(sq.dtype).tiny
+            dist = sq.clamp_min(tiny).sqrt()
+            u = torch.where(sq > tiny, 1.0 / dist, torch.zeros_like(dist)).unsqueeze(1) * delta   # (M, d, P)
+            jdelta = (jac.permute(0, 2, 3, 1) @ diff_m)                 # (M, d, n, P) ∂(c_i − c_j)/∂q
+            ddist = (u.unsqueeze(2) * jdelta).sum(1)                    # (M, n, P)
+            d, dd = dist - rsum, ddist.mT
         if not exact:
             return d, dd
         ds, dds = [d], [dd]

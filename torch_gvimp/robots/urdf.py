@@ -32,9 +32,11 @@ from typing import Mapping, Sequence
 import numpy as np
 import pytorch_kinematics as pk
 import torch
+import torch.autograd.forward_ad as fwAD
 import trimesh
 import yourdfpy
 
+from ..linalg import fastcpu
 from . import spheres as sph
 from .base import Robot
 
@@ -271,6 +273,13 @@ class URDFRobot(Robot):
         """
         q = self._check_q(q)
         return self._sphere_fk.points(q, dims=self.workspace_dim)
+
+    def compiled_sphere_jacobian(self, q: torch.Tensor):
+        """(centres (M, S, d), ∂c/∂q (M, S, d, n)) at q (M, n) by the compiled FK kernel, in one
+        pass; None where the kernel cannot run (see :meth:`_FusedFK.compiled_points`), and then
+        :func:`torch_gvimp.factors.obstacle.sphere_centers_jacobian` uses forward-mode autograd."""
+        q = self._check_q(q)
+        return self._sphere_fk.compiled_points(q, dims=self.workspace_dim, jacobian=True)
 
     def link_transforms(self, q: torch.Tensor, links: Sequence[str] | None = None) -> torch.Tensor:
         """Homogeneous transforms of link frames in the base frame (for plotting and checks).
@@ -731,6 +740,27 @@ def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+def _warm_fk():
+    from . import _fk_kernels
+    _fk_kernels.warm_up()
+
+
+_fk_ready = fastcpu.loader(_warm_fk, "forward-kinematics kernel", "the torch path")
+
+
+def _fk_kernel_usable(q: torch.Tensor) -> bool:
+    """True when the compiled FK kernel may evaluate q: CPU float32/float64, no autograd graph and
+    no forward-mode tangent asked for, numba available (``TORCH_GVIMP_NO_NUMBA=1`` switches it off)
+    and the kernel loaded."""
+    if q.device.type != "cpu" or q.dtype not in (torch.float32, torch.float64) or not fastcpu.available():
+        return False
+    if q.requires_grad and torch.is_grad_enabled():
+        return False
+    if fwAD.unpack_dual(q).tangent is not None:
+        return False
+    return _fk_ready()
+
+
 class _FusedFK:
     """Forward kinematics of selected frames, fused from a pk chain.
 
@@ -823,7 +853,13 @@ class _FusedFK:
         root[:, :, :3, 0], root[:, :, :3, 1], root[:, :, :3, 2] = W[:, :, 0:3], W[:, :, 3:6], W[:, :, 6:9]
         root[:, :, 3, 0], root[:, :, 3, 3] = W[:, :, 9], W[:, :, 10]
         self._consts_np = dict(W=W, out=out, mult=mult, offset=offset, root=root.reshape(K, 12, 4))
+        if points is not None:
+            # each point's node and homogeneous offset there, for the compiled kernel
+            self._consts_np["target_node"] = np.array([renum[node_of[i]] for i in target_idx], dtype=np.int64)
+            self._consts_np["target_offset"] = np.stack(
+                [out[4 * n: 4 * n + 4, j] for j, n in enumerate(self._consts_np["target_node"])]).reshape(-1, 4)
         self._cache: dict[tuple[torch.dtype, torch.device, int], dict[str, torch.Tensor]] = {}
+        self._kernel_cache: dict[tuple[torch.dtype, int], tuple] = {}
 
     def _consts(self, like: torch.Tensor) -> dict[str, torch.Tensor]:
         """Constants in like's dtype and device, for configurations of like.shape[-1] joints."""
@@ -878,8 +914,43 @@ class _FusedFK:
                 blocks += [R, t.unsqueeze(1)]
         return torch.cat(blocks, dim=1)
 
+    def _kernel_args(self, q: torch.Tensor) -> tuple:
+        """The compiled kernel's constants in q's dtype: (A (K, n+1), parent (K,), W (K, 3, 11),
+        target nodes (S,), target offsets (S, 4)), numpy arrays."""
+        n = q.shape[-1]
+        key = (q.dtype, n)
+        hit = self._kernel_cache.get(key)
+        if hit is None:
+            dt = torch.empty(0, dtype=q.dtype).numpy().dtype
+            K, c = self.num_nodes, self._consts_np
+            A = np.zeros((K, n + 1), dtype=dt)
+            A[np.arange(K), self.q_index], A[:, n] = c["mult"], c["offset"]
+            hit = self._kernel_cache[key] = (A, np.asarray(self.parent, dtype=np.int64).reshape(K),
+                                             np.ascontiguousarray(c["W"], dtype=dt), c["target_node"],
+                                             np.ascontiguousarray(c["target_offset"], dtype=dt))
+        return hit
+
+    def compiled_points(self, q: torch.Tensor, dims: int = 3, jacobian: bool = False):
+        """The target points (M, S, dims) at q (M, n) by the compiled kernel
+        (:mod:`torch_gvimp.robots._fk_kernels`), and with ``jacobian`` their Jacobian
+        (M, S, dims, n) (else None); None where the kernel cannot stand in for the torch path (not
+        CPU float32/float64, an autograd graph or a forward-mode tangent asked for, numba off)."""
+        if not (self.is_points and _fk_kernel_usable(q)):
+            return None
+        from . import _fk_kernels
+        qq = q.detach().contiguous()
+        M, n = qq.shape
+        out = torch.empty(M, self.num_out, dims, dtype=qq.dtype)
+        jac = torch.empty(M if jacobian else 0, self.num_out, dims, n, dtype=qq.dtype)
+        _fk_kernels._points(qq.numpy(), *self._kernel_args(qq), dims, jacobian, out.numpy(), jac.numpy())
+        return out, (jac if jacobian else None)
+
     def points(self, q: torch.Tensor, dims: int = 3) -> torch.Tensor:
         """q: (..., n) -> (..., S, dims) target points in the base frame (first ``dims`` coordinates)."""
+        lead = q.shape[:-1]
+        fast = self.compiled_points(q.reshape(-1, q.shape[-1]), dims) if q.dim() else None
+        if fast is not None:
+            return fast[0].reshape(*lead, self.num_out, dims)
         c = self._consts(q)
         lead, M = q.shape[:-1], q[..., 0].numel()
         H = self._frames(q.reshape(M, q.shape[-1]), c)
