@@ -128,7 +128,7 @@ BAD_STRATEGY_FIELDS = [("boundary_fade", 0.0), ("time_budget", -1.0), ("map_firs
                        ("map_gn_check_every", -1), ("map_iterations_passing", -1), ("check_self_clearance", -0.001),
                        ("check_exact_clearance", -0.001), ("boundary_slope", -0.1), ("global_searches", 0),
                        ("global_shortcut_rounds", -1), ("refine_iterations", -1), ("refine_epsilon", -0.01),
-                       ("refine_temperature", 0.0)]
+                       ("refine_temperature", 0.0), ("global_path_slope", -0.05)]
 
 
 @pytest.mark.parametrize("name,value", BAD_STRATEGY_FIELDS)

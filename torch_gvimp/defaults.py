@@ -639,22 +639,15 @@ def _end_geometry(problem, like: torch.Tensor):
     :func:`own_check` compares every state with, the same at every check of one problem, so kept
     in the problem's end cache (shared by its copies with the same ends, scene and robot)."""
     f = problem.self_collision_factor
-    key = ("own_check", id(problem.robot), id(problem.obstacle), id(f), id(problem.start_state),
-           id(problem.goal_state), like.dtype, like.device)
-    cache = getattr(problem, "_end_cache", None)
-    hit = None if cache is None else cache.get(key)
-    if hit is None:
+
+    def compute():
         n = problem.dof
-        with torch.no_grad():
-            ends_c = {name: problem.robot.sphere_centers(st[:, :n].to(like))
-                      for name, st in (("start", problem.start_state), ("goal", problem.goal_state))}
-            env = {k: problem.obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}
-            pairs = None if f is None else {k: f.signed_distance_from_centers(c) for k, c in ends_c.items()}
-        # the key's objects are held with the value, so that their ids are not reused meanwhile
-        hit = ((ends_c, env, pairs), (problem.robot, problem.obstacle, f, problem.start_state, problem.goal_state))
-        if cache is not None:
-            cache[key] = hit
-    return hit[0]
+        ends_c = {name: problem.robot.sphere_centers(st[:, :n].to(like))
+                  for name, st in (("start", problem.start_state), ("goal", problem.goal_state))}
+        env = {k: problem.obstacle.signed_distance_from_centers(c) for k, c in ends_c.items()}
+        pairs = None if f is None else {k: f.signed_distance_from_centers(c) for k, c in ends_c.items()}
+        return ends_c, env, pairs
+    return problem._ends_once(("own check", like.dtype, like.device), (problem.robot, problem.obstacle, f), compute)
 
 
 def _strategy_check(problem, mean: torch.Tensor, st: Strategy) -> CheckBatch:

@@ -128,7 +128,7 @@ class Problem:
         self.goal_cov = boundary_cov if goal_cov is None else goal_cov
         self.interpolation = interpolation
         self.epsilon_fade = float(epsilon_fade)
-        self._end_cache: dict = {}        # see _end_distances; shared by repeat/subset copies, keyed apart
+        self._end_cache: dict = {}        # see _ends_once; shared by repeat/subset copies, keyed apart
 
         self.start_state = self._state("start", start)
         self.goal_state = self._state("goal", goal)
@@ -243,7 +243,7 @@ class Problem:
         def compute():
             return {name: self.obstacle.clearance(s[:, : self.dof])
                     for name, s in (("start", self.start_state), ("goal", self.goal_state))}
-        return self._ends_once("clearance", self.obstacle, compute)
+        return dict(self._ends_once("clearance", (self.obstacle,), compute))
 
     def boundary_self_clearance(self) -> dict:
         """{"start": (B,), "goal": (B,)} smallest sphere-pair clearance ‖c_i − c_j‖ − r_i − r_j of
@@ -256,19 +256,22 @@ class Problem:
                 out[name] = (torch.full(q.shape[:1], math.inf, dtype=q.dtype, device=q.device)
                              if self.self_collision_factor is None else self.self_collision_factor.clearance(q))
             return out
-        return self._ends_once("self clearance", self.self_collision_factor, compute)
+        return dict(self._ends_once("self clearance", (self.self_collision_factor,), compute))
 
-    def _ends_once(self, name: str, factor, compute) -> dict:
-        """``compute()`` (a dict of detached tensors of the start and goal), computed once per
-        (name, factor, start, goal) in the end cache (the problem's copies share it); a fresh dict."""
-        key = (name, id(factor), id(self.start_state), id(self.goal_state))
+    def _ends_once(self, name, objects: tuple, compute):
+        """``compute()`` of the start and goal (without an autograd graph), computed once per
+        (``name``, the ``objects`` it reads, start, goal) in the end cache, which the problem's
+        copies share: the one cache of what every check of a problem compares with its ends (the
+        boundary clearances, the faded ε's end distances, the own check's end geometry). ``name``
+        is any hashable key part (e.g. with a dtype); the value is returned as it was computed."""
+        key = (name, *(id(o) for o in objects), id(self.start_state), id(self.goal_state))
         hit = self._end_cache.get(key)
         if hit is None:
             with torch.no_grad():
                 value = compute()
             # the key's objects are held with the value, so that their ids are not reused meanwhile
-            hit = self._end_cache[key] = (value, factor, self.start_state, self.goal_state)
-        return dict(hit[0])
+            hit = self._end_cache[key] = (value, tuple(objects), self.start_state, self.goal_state)
+        return hit[0]
 
     def boundary_clear(self) -> bool:
         """Whether every start and goal is clear of the obstacles (:meth:`boundary_clearance` ≥ 0)
@@ -440,15 +443,10 @@ class Problem:
         """{"start": (B', K), "goal": (B', K)} the factor's hinge distances at the start and goal
         configurations, computed once per (factor, start, goal) and detached (the fade's levels are
         data, like the goal itself; ε stays differentiable)."""
-        key = (id(factor), id(self.start_state), id(self.goal_state))
-        hit = self._end_cache.get(key)
-        if hit is None:
-            with torch.no_grad():
-                d = {name: factor.signed_distance(st[:, : self.dof])
-                     for name, st in (("start", self.start_state), ("goal", self.goal_state))}
-            # the key's objects are held with the value, so that their ids are not reused meanwhile
-            hit = self._end_cache[key] = (d, factor, self.start_state, self.goal_state)
-        return hit[0]
+        def compute():
+            return {name: factor.signed_distance(st[:, : self.dof])
+                    for name, st in (("start", self.start_state), ("goal", self.goal_state))}
+        return self._ends_once("distances", (factor,), compute)
 
     def state_cost(self, x: torch.Tensor) -> dict:
         """Σ ψ of the state factors at the taps of trajectories x (B, N, D): dict name → (B,).
