@@ -55,16 +55,9 @@ _kernels_ready = fastcpu.loader(_warm_kernels, "self-collision kernels", "the to
 
 
 def _kernel_usable(centers: torch.Tensor, *others: torch.Tensor) -> bool:
-    """True when the compiled pair kernels may stand in for the torch path: CPU, float32/float64,
-    no autograd graph asked for, numba available and the kernels loaded."""
-    if not fastcpu.available():
-        return False
-    for t in (centers,) + others:
-        if t.device.type != "cpu" or t.dtype not in (torch.float32, torch.float64):
-            return False
-        if t.requires_grad and torch.is_grad_enabled():
-            return False
-    return _kernels_ready()
+    """True when the compiled pair kernels may stand in for the torch path (:func:`torch_gvimp.
+    linalg.fastcpu.usable`: CPU, float32/float64, no autograd graph, numba, the kernels loaded)."""
+    return fastcpu.usable(centers, *others, ready=_kernels_ready)
 
 
 def _kernel_distances(centers: torch.Tensor, ii: torch.Tensor, jj: torch.Tensor) -> torch.Tensor:

@@ -51,10 +51,13 @@ def available() -> bool:
     return _NUMBA
 
 
-def usable(*tensors: torch.Tensor) -> bool:
-    """True when the compiled kernels may stand in for the torch recursions on these tensors
-    (and they loaded: the first call loads them all, and if numba fails there, warns once and
-    leaves the torch recursions in charge)."""
+def usable(*tensors: torch.Tensor, ready=None) -> bool:
+    """True when compiled kernels may stand in for the torch path on these tensors: CPU,
+    float32/float64, no autograd graph asked for, numba available, and the kernels loaded
+    (``ready``, a :func:`loader` of their family; default these block-tridiagonal kernels: the
+    first call loads them all, and if numba fails there, warns once and leaves the torch path in
+    charge). The one check that every family of compiled kernels (the FK, the self-collision
+    pairs) asks."""
     if not _NUMBA:
         return False
     for t in tensors:
@@ -62,7 +65,7 @@ def usable(*tensors: torch.Tensor) -> bool:
             return False
         if t.requires_grad and torch.is_grad_enabled():
             return False
-    return _ready()
+    return (_ready if ready is None else ready)()
 
 
 def loader(warm, what: str, fallback: str):

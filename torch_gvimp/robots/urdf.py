@@ -749,16 +749,10 @@ _fk_ready = fastcpu.loader(_warm_fk, "forward-kinematics kernel", "the torch pat
 
 
 def _fk_kernel_usable(q: torch.Tensor) -> bool:
-    """True when the compiled FK kernel may evaluate q: CPU float32/float64, no autograd graph and
-    no forward-mode tangent asked for, numba available (``TORCH_GVIMP_NO_NUMBA=1`` switches it off)
-    and the kernel loaded."""
-    if q.device.type != "cpu" or q.dtype not in (torch.float32, torch.float64) or not fastcpu.available():
-        return False
-    if q.requires_grad and torch.is_grad_enabled():
-        return False
-    if fwAD.unpack_dual(q).tangent is not None:
-        return False
-    return _fk_ready()
+    """True when the compiled FK kernel may evaluate q: no forward-mode tangent asked for, and
+    :func:`torch_gvimp.linalg.fastcpu.usable` (CPU float32/float64, no autograd graph, numba, which
+    ``TORCH_GVIMP_NO_NUMBA=1`` switches off, and the kernel loaded)."""
+    return fwAD.unpack_dual(q).tangent is None and fastcpu.usable(q, ready=_fk_ready)
 
 
 class _FusedFK:
@@ -947,12 +941,11 @@ class _FusedFK:
 
     def points(self, q: torch.Tensor, dims: int = 3) -> torch.Tensor:
         """q: (..., n) -> (..., S, dims) target points in the base frame (first ``dims`` coordinates)."""
-        lead = q.shape[:-1]
-        fast = self.compiled_points(q.reshape(-1, q.shape[-1]), dims) if q.dim() else None
+        lead, M = q.shape[:-1], q[..., 0].numel()
+        fast = self.compiled_points(q.reshape(M, q.shape[-1]), dims)
         if fast is not None:
             return fast[0].reshape(*lead, self.num_out, dims)
         c = self._consts(q)
-        lead, M = q.shape[:-1], q[..., 0].numel()
         H = self._frames(q.reshape(M, q.shape[-1]), c)
         out = torch.matmul(c["outT"], H[:dims])  # (dims, S, M)
         return out.permute(2, 1, 0).contiguous().reshape(*lead, self.num_out, dims)
